@@ -1,0 +1,299 @@
+"""Control allocation: pseudo-inverse mixer, rotor saturation, desaturation, rotor failure.
+
+Paper Sec. 4.1: ``Gamma = C_A U`` (eq. 18) with ``U = [w_1^2 .. w_n^2]`` is inverted with
+the Moore-Penrose pseudo-inverse ``C_A^T (C_A C_A^T)^-1`` (eq. 19-21) and every rotor is
+saturated on its own (eq. 22).  Two modes:
+
+``clip`` (mode 0, the paper)
+    ``U = C_A^+ Gamma``, then each ``w_k`` is clipped to ``[w_min, w_max]``.
+``prioritized`` (mode 1, what flight stacks such as PX4 do)
+    roll/pitch first, then collective thrust, then yaw: the roll/pitch demand is scaled by
+    the largest factor alpha in [0, 1] for which some collective keeps every rotor inside its
+    limits; the collective is then the demanded one, moved only as far as needed; yaw is
+    finally scaled by the largest beta in [0, 1] that fits.  Without saturation both modes
+    return the same speeds.
+
+A failed rotor has its column removed from C_A before the pseudo-inverse is recomputed; it
+is commanded to 0 rad/s and produces nothing.
+
+The compiled ``_allocate`` works on a packed float64 vector (``pack_allocator``) so that the
+closed-loop kernel and the Python API share one implementation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "MODES",
+    "AllocationResult",
+    "allocate",
+    "allocate_detailed",
+    "mixer_matrix",
+    "pack_allocator",
+    "SAT_ROTOR",
+    "SAT_ROLL_PITCH",
+    "SAT_THRUST",
+    "SAT_YAW",
+]
+
+MODES = {"clip": 0, "prioritized": 1}
+
+# saturation flag bits returned by _allocate
+SAT_ROTOR = 1  # a rotor was at (or clipped to) a limit
+SAT_ROLL_PITCH = 2  # prioritized: roll/pitch demand scaled down
+SAT_THRUST = 4  # prioritized: collective thrust moved away from the demand
+SAT_YAW = 8  # prioritized: yaw demand scaled down
+
+# packed allocator layout: [n, w_min, w_max, M (n x 4 row-major), active (n)]
+A_N = 0
+A_WMIN = 1
+A_WMAX = 2
+A_M = 3
+
+
+def mixer_matrix(effectiveness, failed_rotors=()) -> np.ndarray:
+    """Pseudo-inverse mixer (n x 4), eq. 19: ``C_A^T (C_A C_A^T)^-1``.
+
+    Columns of failed rotors (0-based indices) are removed before the inversion; their rows
+    in the returned matrix are zero.
+
+    Raises
+    ------
+    ValueError
+        If a failed index is out of range, or the remaining rotors cannot produce thrust,
+        roll, pitch and yaw independently (rank of the reduced C_A below 4).
+    """
+    C = np.asarray(effectiveness, dtype=float)
+    n = C.shape[1]
+    failed = _failed_set(failed_rotors, n)
+    active = np.array([k not in failed for k in range(n)])
+    Ca = C[:, active]
+    scale = np.max(np.abs(C), axis=1, keepdims=True)
+    rank = np.linalg.matrix_rank(Ca / scale)
+    if rank < 4:
+        raise ValueError(
+            f"failed_rotors: got {sorted(k + 1 for k in failed)} (1-based); the remaining "
+            f"rotors give C_A of rank {rank}, expected 4: thrust, roll, pitch and yaw can no "
+            "longer be controlled independently"
+        )
+    M = np.zeros((n, 4))
+    M[active] = Ca.T @ np.linalg.inv(Ca @ Ca.T)
+    return M
+
+
+def _failed_set(failed_rotors, n):
+    failed = set()
+    for k in failed_rotors:
+        if isinstance(k, bool) or not isinstance(k, int | np.integer) or not 0 <= k < n:
+            raise ValueError(
+                f"failed_rotors: got {k!r}; expected a 0-based rotor index in 0..{n - 1}"
+            )
+        failed.add(int(k))
+    return failed
+
+
+def pack_allocator(airframe, failed_rotors=()) -> np.ndarray:
+    """Packed float64 allocator vector for the compiled kernels."""
+    n = airframe.n_rotors
+    M = mixer_matrix(airframe.effectiveness, failed_rotors)
+    failed = _failed_set(failed_rotors, n)
+    v = np.zeros(A_M + 5 * n)
+    v[A_N] = n
+    v[A_WMIN] = airframe.speed_min_rad_s
+    v[A_WMAX] = airframe.speed_max_rad_s
+    v[A_M : A_M + 4 * n] = M.ravel()
+    v[A_M + 4 * n :] = [0.0 if k in failed else 1.0 for k in range(n)]
+    return v
+
+
+# --------------------------------------------------------------------------------------------
+# Compiled core
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _collective_interval(alpha, a, m0, active, lo, hi, n):
+    """Interval [s_lo, s_hi] of collective thrusts s with lo <= alpha a_k + s m0_k <= hi."""
+    s_lo = -math.inf
+    s_hi = math.inf
+    for k in range(n):
+        if active[k] == 0.0:
+            continue
+        v = alpha * a[k]
+        mk = m0[k]
+        if mk > 0.0:
+            s_lo = max(s_lo, (lo - v) / mk)
+            s_hi = min(s_hi, (hi - v) / mk)
+        elif mk < 0.0:
+            s_lo = max(s_lo, (hi - v) / mk)
+            s_hi = min(s_hi, (lo - v) / mk)
+        elif v < lo or v > hi:
+            return math.inf, -math.inf
+    return s_lo, s_hi
+
+
+@njit(cache=True)
+def _allocate(gamma, alloc, mode, w_out, u_rp, u_y, m0):
+    """Rotor speeds (rad/s) into ``w_out`` for ``gamma = [f_T, tau_phi, tau_theta, tau_psi]``.
+
+    ``u_rp``, ``u_y``, ``m0`` are scratch arrays of length n.  Returns the saturation
+    flags (``SAT_*`` bits; 0 when every rotor is strictly inside its limits).
+    """
+    n = int(alloc[A_N])
+    wmin = alloc[A_WMIN]
+    wmax = alloc[A_WMAX]
+    lo = wmin * wmin
+    hi = wmax * wmax
+    M = alloc[A_M : A_M + 4 * n]
+    active = alloc[A_M + 4 * n : A_M + 5 * n]
+    T = gamma[0]
+    flags = 0
+    if mode == 0:
+        # eq. 20 then eq. 22 on every rotor independently
+        for k in range(n):
+            if active[k] == 0.0:
+                w_out[k] = 0.0
+                continue
+            U = M[4 * k] * T + M[4 * k + 1] * gamma[1] + M[4 * k + 2] * gamma[2]
+            U += M[4 * k + 3] * gamma[3]
+            if U >= hi:
+                U = hi
+                flags |= SAT_ROTOR
+            elif U <= lo:
+                U = lo
+                flags |= SAT_ROTOR
+            w_out[k] = math.sqrt(U)
+        return flags
+
+    # prioritized: roll/pitch > thrust > yaw
+    inside = True
+    for k in range(n):
+        m0[k] = M[4 * k]
+        u_rp[k] = M[4 * k + 1] * gamma[1] + M[4 * k + 2] * gamma[2]
+        u_y[k] = M[4 * k + 3] * gamma[3]
+        if active[k] != 0.0:
+            U = m0[k] * T + u_rp[k] + u_y[k]
+            if U <= lo or U >= hi:
+                inside = False
+    if inside:
+        for k in range(n):
+            w_out[k] = math.sqrt(m0[k] * T + u_rp[k] + u_y[k]) if active[k] != 0.0 else 0.0
+        return 0
+    flags = SAT_ROTOR
+    # largest alpha with a feasible collective (bisection; feasibility is monotone in alpha)
+    s_lo, s_hi = _collective_interval(1.0, u_rp, m0, active, lo, hi, n)
+    alpha = 1.0
+    if s_lo > s_hi:
+        flags |= SAT_ROLL_PITCH
+        a_ok = 0.0
+        a_bad = 1.0
+        for _ in range(40):
+            mid = 0.5 * (a_ok + a_bad)
+            sl, sh = _collective_interval(mid, u_rp, m0, active, lo, hi, n)
+            if sl <= sh:
+                a_ok = mid
+            else:
+                a_bad = mid
+        alpha = a_ok
+        s_lo, s_hi = _collective_interval(alpha, u_rp, m0, active, lo, hi, n)
+    s = T
+    if s < s_lo:
+        s = s_lo
+        flags |= SAT_THRUST
+    elif s > s_hi:
+        s = s_hi
+        flags |= SAT_THRUST
+    # yaw: largest beta in [0, 1] that keeps every rotor inside
+    beta = 1.0
+    for k in range(n):
+        if active[k] == 0.0:
+            continue
+        base = alpha * u_rp[k] + s * m0[k]
+        if u_y[k] > 0.0:
+            b = (hi - base) / u_y[k]
+        elif u_y[k] < 0.0:
+            b = (lo - base) / u_y[k]
+        else:
+            continue
+        if b < beta:
+            beta = max(b, 0.0)
+    if beta < 1.0:
+        flags |= SAT_YAW
+    for k in range(n):
+        if active[k] == 0.0:
+            w_out[k] = 0.0
+            continue
+        U = alpha * u_rp[k] + s * m0[k] + beta * u_y[k]
+        U = min(max(U, lo), hi)
+        w_out[k] = math.sqrt(U)
+    return flags
+
+
+# --------------------------------------------------------------------------------------------
+# Python API
+# --------------------------------------------------------------------------------------------
+
+
+class AllocationResult(NamedTuple):
+    """Output of :func:`allocate_detailed`."""
+
+    rotor_speeds_rad_s: np.ndarray
+    saturated: bool
+    flags: int
+    achieved: np.ndarray  # [f_T, tau_phi, tau_theta, tau_psi] the speeds really produce
+
+
+def _mode_code(mode):
+    try:
+        return MODES[mode]
+    except (KeyError, TypeError):
+        raise ValueError(
+            f"mode: got {mode!r}; expected one of {', '.join(repr(m) for m in MODES)}"
+        ) from None
+
+
+def allocate_detailed(airframe, thrust_N, torques_Nm, mode="clip", failed_rotors=()):
+    """Like :func:`allocate`, also returning the saturation flags and the achieved wrench."""
+    code = _mode_code(mode)
+    T = float(thrust_N)
+    if not math.isfinite(T):
+        raise ValueError(f"thrust_N: got {thrust_N!r}; expected a finite number of newtons")
+    tau = np.asarray(torques_Nm, dtype=float)
+    if tau.shape != (3,):
+        raise ValueError(f"torques_Nm: got shape {tau.shape}; expected (3,) [roll, pitch, yaw]")
+    if not np.all(np.isfinite(tau)):
+        raise ValueError(f"torques_Nm: got {tau.tolist()}; expected finite values")
+    alloc = pack_allocator(airframe, failed_rotors)
+    n = airframe.n_rotors
+    gamma = np.array([T, tau[0], tau[1], tau[2]])
+    w = np.empty(n)
+    flags = _allocate(gamma, alloc, code, w, np.empty(n), np.empty(n), np.empty(n))
+    achieved = airframe.effectiveness @ (w * w)
+    return AllocationResult(w, flags != 0, int(flags), achieved)
+
+
+def allocate(airframe, thrust_N, torques_Nm, mode="clip", failed_rotors=()) -> np.ndarray:
+    """Rotor speeds (rad/s) that realise a total thrust and body torques (eq. 18-22).
+
+    Parameters
+    ----------
+    airframe : Airframe
+    thrust_N : float
+        Demanded total thrust f_T.
+    torques_Nm : array_like, shape (3,)
+        Demanded ``[tau_phi, tau_theta, tau_psi]``.
+    mode : {"clip", "prioritized"}
+        Saturation handling, see the module docstring.
+    failed_rotors : sequence of int
+        0-based indices of failed rotors (their speed is 0).
+
+    Returns
+    -------
+    ndarray, shape (n_rotors,)
+    """
+    return allocate_detailed(airframe, thrust_N, torques_Nm, mode, failed_rotors)[0]

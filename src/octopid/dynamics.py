@@ -1,0 +1,348 @@
+"""Newton-Euler rigid-body model of a multirotor and its RK4 integration (paper eq. 1-9).
+
+State vector, SI units, world frame z up, body frame front-left-up, ZYX Euler angles::
+
+    [x, y, z, vx, vy, vz, phi, theta, psi, p, q, r]
+
+* eq. 1  ``d xi/dt = V``
+* eq. 2  ``m dV/dt = R(eta) [0, 0, f_T] - m g e_z``  (z up; see docs/model.md for the sign)
+* eq. 3  ``d eta/dt = E(eta) Omega`` with the Euler-rate matrix E of eq. 6
+* eq. 4  ``J dOmega/dt = -Omega x J Omega + tau``  (full 3x3 J allowed)
+* eq. 8-10 ``[f_T, tau] = C_A w^2`` with C_A from the rotor geometry (airframe.py)
+
+The compiled functions (prefixed with an underscore) work on a packed float64 plant vector
+(``pack_plant``) so that single runs, batch runs and tests call the very same numerics.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+__all__ = [
+    "STATE_NAMES",
+    "derivative",
+    "step",
+    "open_loop",
+    "rotation_matrix",
+    "euler_rate_matrix",
+    "pack_plant",
+]
+
+STATE_NAMES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r")
+
+# Packed plant vector layout.
+P_MASS = 0
+P_G = 1
+P_J = 2  # 9 entries, row-major
+P_JINV = 11  # 9 entries, row-major
+P_TAU_MOTOR = 20
+P_WMIN = 21
+P_WMAX = 22
+P_NROT = 23
+P_B = 24  # C_A, 4 x n row-major
+
+
+def pack_plant(airframe) -> np.ndarray:
+    """Pack an :class:`~octopid.airframe.Airframe` into the float64 vector the kernels use."""
+    n = airframe.n_rotors
+    v = np.zeros(P_B + 4 * n)
+    v[P_MASS] = airframe.mass_kg
+    v[P_G] = airframe.gravity_m_s2
+    v[P_J : P_J + 9] = airframe.inertia_kg_m2.ravel()
+    v[P_JINV : P_JINV + 9] = airframe.inertia_inv.ravel()
+    v[P_TAU_MOTOR] = airframe.motor_time_constant_s
+    v[P_WMIN] = airframe.speed_min_rad_s
+    v[P_WMAX] = airframe.speed_max_rad_s
+    v[P_NROT] = n
+    v[P_B:] = airframe.effectiveness.ravel()
+    return v
+
+
+# --------------------------------------------------------------------------------------------
+# Compiled core
+# --------------------------------------------------------------------------------------------
+
+
+@njit(cache=True, inline="always")
+def _wrench(plant, w):
+    """``[f_T, tau_phi, tau_theta, tau_psi] = C_A w^2`` (eq. 8-10), as four scalars."""
+    n = int(plant[P_NROT])
+    f = 0.0
+    tx = 0.0
+    ty = 0.0
+    tz = 0.0
+    for k in range(n):
+        w2 = w[k] * w[k]
+        f += plant[P_B + k] * w2
+        tx += plant[P_B + n + k] * w2
+        ty += plant[P_B + 2 * n + k] * w2
+        tz += plant[P_B + 3 * n + k] * w2
+    return f, tx, ty, tz
+
+
+@njit(cache=True, inline="always")
+def _rigid_body(s, f, tx, ty, tz, plant, out):
+    """Write d(state)/dt into ``out`` for total thrust ``f`` and body torques (eq. 1-7)."""
+    phi = s[6]
+    theta = s[7]
+    psi = s[8]
+    p = s[9]
+    q = s[10]
+    r = s[11]
+    cph = math.cos(phi)
+    sph = math.sin(phi)
+    cth = math.cos(theta)
+    sth = math.sin(theta)
+    cps = math.cos(psi)
+    sps = math.sin(psi)
+    m = plant[P_MASS]
+    a = f / m
+    # eq. 1
+    out[0] = s[3]
+    out[1] = s[4]
+    out[2] = s[5]
+    # eq. 2: third column of R = Rz(psi) Ry(theta) Rx(phi) times f_T / m, minus gravity
+    out[3] = a * (cps * sth * cph + sps * sph)
+    out[4] = a * (sps * sth * cph - cps * sph)
+    out[5] = a * (cth * cph) - plant[P_G]
+    # eq. 3 with eq. 6
+    tth = sth / cth
+    out[6] = p + sph * tth * q + cph * tth * r
+    out[7] = cph * q - sph * r
+    out[8] = (sph * q + cph * r) / cth
+    # eq. 4: J dOmega = tau - Omega x (J Omega)
+    J = plant[P_J : P_J + 9]
+    Jp = J[0] * p + J[1] * q + J[2] * r
+    Jq = J[3] * p + J[4] * q + J[5] * r
+    Jr = J[6] * p + J[7] * q + J[8] * r
+    mx = tx - (q * Jr - r * Jq)
+    my = ty - (r * Jp - p * Jr)
+    mz = tz - (p * Jq - q * Jp)
+    Ji = plant[P_JINV : P_JINV + 9]
+    out[9] = Ji[0] * mx + Ji[1] * my + Ji[2] * mz
+    out[10] = Ji[3] * mx + Ji[4] * my + Ji[5] * mz
+    out[11] = Ji[6] * mx + Ji[7] * my + Ji[8] * mz
+
+
+@njit(cache=True)
+def _derivative(s, w, plant, out):
+    """d(state)/dt for rotor speeds ``w`` (rad/s)."""
+    f, tx, ty, tz = _wrench(plant, w)
+    _rigid_body(s, f, tx, ty, tz, plant, out)
+
+
+@njit(cache=True)
+def _rk4_const(s, f, tx, ty, tz, plant, dt, out, k1, k2, k3, k4, tmp):
+    """One classical RK4 step with a constant wrench; result written to ``out``."""
+    _rigid_body(s, f, tx, ty, tz, plant, k1)
+    for i in range(12):
+        tmp[i] = s[i] + 0.5 * dt * k1[i]
+    _rigid_body(tmp, f, tx, ty, tz, plant, k2)
+    for i in range(12):
+        tmp[i] = s[i] + 0.5 * dt * k2[i]
+    _rigid_body(tmp, f, tx, ty, tz, plant, k3)
+    for i in range(12):
+        tmp[i] = s[i] + dt * k3[i]
+    _rigid_body(tmp, f, tx, ty, tz, plant, k4)
+    h6 = dt / 6.0
+    for i in range(12):
+        out[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True)
+def _rk4_lag(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf):
+    """RK4 step with first-order motor lag solved exactly: w(t) = w_c + (w0 - w_c) e^(-t/tau).
+
+    The rotor speeds at the RK4 stage times (0, dt/2, dt) come from the closed-form lag
+    solution, so the motors add no stiffness to the integration.  ``w_out`` gets w(dt).
+    """
+    n = int(plant[P_NROT])
+    tau = plant[P_TAU_MOTOR]
+    e_half = math.exp(-0.5 * dt / tau)
+    e_full = e_half * e_half
+    f0, x0, y0, z0 = _wrench(plant, w0)
+    for k in range(n):
+        wbuf[k] = w_cmd[k] + (w0[k] - w_cmd[k]) * e_half
+    fh, xh, yh, zh = _wrench(plant, wbuf)
+    for k in range(n):
+        w_out[k] = w_cmd[k] + (w0[k] - w_cmd[k]) * e_full
+    f1, x1, y1, z1 = _wrench(plant, w_out)
+    _rigid_body(s, f0, x0, y0, z0, plant, k1)
+    for i in range(12):
+        tmp[i] = s[i] + 0.5 * dt * k1[i]
+    _rigid_body(tmp, fh, xh, yh, zh, plant, k2)
+    for i in range(12):
+        tmp[i] = s[i] + 0.5 * dt * k2[i]
+    _rigid_body(tmp, fh, xh, yh, zh, plant, k3)
+    for i in range(12):
+        tmp[i] = s[i] + dt * k3[i]
+    _rigid_body(tmp, f1, x1, y1, z1, plant, k4)
+    h6 = dt / 6.0
+    for i in range(12):
+        out[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True)
+def _step(s, w, plant, dt, substeps, out):
+    """``substeps`` RK4 steps of ``dt / substeps`` with the rotor speeds held (no motor lag)."""
+    f, tx, ty, tz = _wrench(plant, w)
+    h = dt / substeps
+    k1 = np.empty(12)
+    k2 = np.empty(12)
+    k3 = np.empty(12)
+    k4 = np.empty(12)
+    tmp = np.empty(12)
+    cur = s.copy()
+    for _ in range(substeps):
+        _rk4_const(cur, f, tx, ty, tz, plant, h, out, k1, k2, k3, k4, tmp)
+        cur[:] = out
+
+
+@njit(cache=True)
+def _open_loop(s0, w, plant, dt, n_steps, record_every):
+    """Integrate ``n_steps`` RK4 steps with constant rotor speeds.
+
+    Returns the states at steps 0, record_every, 2 record_every, ... (and the last step).
+    """
+    n_rec = n_steps // record_every + 1
+    if n_steps % record_every != 0:
+        n_rec += 1
+    rec = np.empty((n_rec, 12))
+    f, tx, ty, tz = _wrench(plant, w)
+    k1 = np.empty(12)
+    k2 = np.empty(12)
+    k3 = np.empty(12)
+    k4 = np.empty(12)
+    tmp = np.empty(12)
+    cur = s0.copy()
+    nxt = np.empty(12)
+    rec[0] = cur
+    j = 1
+    for i in range(1, n_steps + 1):
+        _rk4_const(cur, f, tx, ty, tz, plant, dt, nxt, k1, k2, k3, k4, tmp)
+        cur, nxt = nxt, cur
+        if i % record_every == 0 or i == n_steps:
+            rec[j] = cur
+            j += 1
+    return rec[:j]
+
+
+@njit(cache=True)
+def _rotation_matrix(phi, theta, psi):
+    """R = Rz(psi) Ry(theta) Rx(phi), body -> world (the correct form of eq. 5)."""
+    cph, sph = math.cos(phi), math.sin(phi)
+    cth, sth = math.cos(theta), math.sin(theta)
+    cps, sps = math.cos(psi), math.sin(psi)
+    R = np.empty((3, 3))
+    R[0, 0] = cth * cps
+    R[0, 1] = sph * sth * cps - cph * sps
+    R[0, 2] = cph * sth * cps + sph * sps
+    R[1, 0] = cth * sps
+    R[1, 1] = sph * sth * sps + cph * cps
+    R[1, 2] = cph * sth * sps - sph * cps
+    R[2, 0] = -sth
+    R[2, 1] = sph * cth
+    R[2, 2] = cph * cth
+    return R
+
+
+# --------------------------------------------------------------------------------------------
+# Python API (argument checks, then the compiled core)
+# --------------------------------------------------------------------------------------------
+
+
+def _vector(name, value, n):
+    a = np.asarray(value, dtype=float)
+    if a.shape != (n,):
+        raise ValueError(f"{name}: got shape {a.shape}; expected ({n},)")
+    if not np.all(np.isfinite(a)):
+        raise ValueError(f"{name}: got {a.tolist()}; expected finite values")
+    return np.ascontiguousarray(a)
+
+
+def _check_dt(dt):
+    try:
+        h = float(dt)
+    except (TypeError, ValueError):
+        raise ValueError(f"dt: got {dt!r}; expected a number of seconds > 0") from None
+    if not math.isfinite(h) or h <= 0.0:
+        raise ValueError(f"dt: got {dt!r}; expected a finite number of seconds > 0")
+    return h
+
+
+def _check_count(name, value):
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValueError(f"{name}: got {value!r}; expected an integer >= 1")
+    return int(value)
+
+
+def derivative(state, rotor_speeds_rad_s, airframe) -> np.ndarray:
+    """Time derivative of the 12-state (eq. 1-9) for the given rotor speeds.
+
+    Parameters
+    ----------
+    state : array_like, shape (12,)
+        ``[x, y, z, vx, vy, vz, phi, theta, psi, p, q, r]`` in SI units.
+    rotor_speeds_rad_s : array_like, shape (n_rotors,)
+        Rotor speeds in rad/s (their sign is irrelevant: thrust goes with w^2).
+    airframe : Airframe
+
+    Returns
+    -------
+    ndarray, shape (12,)
+    """
+    s = _vector("state", state, 12)
+    w = _vector("rotor_speeds_rad_s", rotor_speeds_rad_s, airframe.n_rotors)
+    out = np.empty(12)
+    _derivative(s, w, airframe.plant_params(), out)
+    return out
+
+
+def step(state, rotor_speeds_rad_s, airframe, dt, substeps=1) -> np.ndarray:
+    """Advance the state by ``dt`` seconds with classical RK4, rotor speeds held.
+
+    ``substeps`` RK4 steps of ``dt / substeps`` are taken.  Motor lag is not applied here
+    (the speeds are what the rotors turn at); the closed-loop kernel applies it.
+    """
+    s = _vector("state", state, 12)
+    w = _vector("rotor_speeds_rad_s", rotor_speeds_rad_s, airframe.n_rotors)
+    h = _check_dt(dt)
+    m = _check_count("substeps", substeps)
+    out = np.empty(12)
+    _step(s, w, airframe.plant_params(), h, m, out)
+    return out
+
+
+def open_loop(state, rotor_speeds_rad_s, airframe, dt, n_steps, record_every=1) -> np.ndarray:
+    """Integrate ``n_steps`` RK4 steps of ``dt`` with constant rotor speeds (compiled loop).
+
+    Returns an array of shape (k, 12): the state at step 0 and every ``record_every`` steps
+    (the final step is always included).
+    """
+    s = _vector("state", state, 12)
+    w = _vector("rotor_speeds_rad_s", rotor_speeds_rad_s, airframe.n_rotors)
+    h = _check_dt(dt)
+    n = _check_count("n_steps", n_steps)
+    r = _check_count("record_every", record_every)
+    return _open_loop(s, w, airframe.plant_params(), h, n, r)
+
+
+def rotation_matrix(phi, theta, psi) -> np.ndarray:
+    """Body-to-world rotation ``R = Rz(psi) Ry(theta) Rx(phi)`` (corrected eq. 5)."""
+    return _rotation_matrix(float(phi), float(theta), float(psi))
+
+
+def euler_rate_matrix(phi, theta) -> np.ndarray:
+    """E(eta) of eq. 6: ``d eta/dt = E Omega`` for ZYX Euler angles (singular at theta = 90 deg)."""
+    cph, sph = math.cos(phi), math.sin(phi)
+    cth, tth = math.cos(theta), math.tan(theta)
+    return np.array(
+        [
+            [1.0, sph * tth, cph * tth],
+            [0.0, cph, -sph],
+            [0.0, sph / cth, cph / cth],
+        ]
+    )
