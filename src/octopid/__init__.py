@@ -1,3 +1,29 @@
-"""octopid: octocopter simulation with the Expert PID flight controller."""
+"""octopid: octocopter simulation with the Expert PID flight controller.
+
+Quick use::
+
+    import octopid
+    result = octopid.simulate(octopid.load_scenario("paper"))
+
+The heavy modules (numba kernels, pydantic models) are imported on first use.
+"""
 
 __version__ = "0.1.0"
+
+__all__ = ["simulate", "load_scenario", "Result", "ScenarioError", "__version__"]
+
+
+def __getattr__(name):
+    if name == "simulate":
+        from .sim import simulate
+
+        return simulate
+    if name in ("load_scenario", "ScenarioError"):
+        from . import scenario
+
+        return getattr(scenario, name)
+    if name == "Result":
+        from .result import Result
+
+        return Result
+    raise AttributeError(f"module 'octopid' has no attribute {name!r}")

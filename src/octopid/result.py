@@ -1,0 +1,120 @@
+"""The outcome of a closed-loop run: logged arrays plus metadata.
+
+One row per control step.  Row ``i`` holds the state measured at ``t[i]`` and the control
+computed from it (applied over ``[t[i], t[i] + ts)``); the rotor speeds are those commanded
+at ``t[i]``.  A run that diverged is truncated at the step where divergence was detected and
+has ``status == "diverged"`` with the reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["Result", "AXES", "REF_NAMES", "U_NAMES", "SAT_BITS"]
+
+#: controller axes in the order of ``Result.u`` and ``Result.rule``
+AXES = ("x", "y", "z", "phi", "theta", "psi")
+#: columns of ``Result.ref``
+REF_NAMES = ("x_d", "y_d", "z_d", "psi_d", "phi_d", "theta_d")
+#: columns of ``Result.u``
+U_NAMES = ("u_x", "u_y", "u_z", "u_phi", "u_theta", "u_psi")
+#: saturation flag bits of ``Result.sat``
+SAT_BITS = {
+    "rotor": 1,  # a rotor at its speed limit (eq. 22)
+    "alloc_roll_pitch": 2,  # prioritized allocator scaled roll/pitch
+    "alloc_thrust": 4,  # prioritized allocator moved the collective
+    "alloc_yaw": 8,  # prioritized allocator scaled yaw
+    "thrust": 16,  # F_Tc saturated (eq. 25)
+    "tilt_ref": 32,  # phi_d or theta_d saturated (eq. 29 / Table 4)
+    "moment": 64,  # u_phi, u_theta or u_psi saturated (eq. 27)
+}
+
+
+@dataclass
+class Result:
+    """Logged closed-loop run.
+
+    Attributes
+    ----------
+    t : ndarray (N,)
+        Control sample times in s.
+    state : ndarray (N, 12)
+        ``[x, y, z, vx, vy, vz, phi, theta, psi, p, q, r]``.
+    ref : ndarray (N, 6)
+        ``[x_d, y_d, z_d, psi_d, phi_d, theta_d]``; phi_d, theta_d after saturation.
+    u : ndarray (N, 6)
+        Controller outputs ``[u_x, u_y, u_z, u_phi, u_theta, u_psi]`` before saturation.
+    moments : ndarray (N, 3)
+        Saturated moment commands (eq. 27) in N m.
+    thrust_cmd, thrust_sat : ndarray (N,)
+        F_Tc of eq. 23 before and after the saturation of eq. 25, in N.
+    thrust : ndarray (N,)
+        Total thrust the commanded rotor speeds produce, in N.
+    rotor_speed : ndarray (N, n_rotors)
+        Commanded rotor speeds in rad/s (after allocation and saturation).
+    rule : ndarray (N, 6) int8
+        Expert rule that set each axis's output (0: none / classic PID).
+    sat : ndarray (N,) int32
+        Saturation flag bits, see ``SAT_BITS``.
+    status : str
+        ``"ok"`` or ``"diverged"``.
+    reason : str
+        Why the run stopped early ("" when it completed).
+    meta : dict
+        Scenario name, airframe, timing, wall time, etc.
+    """
+
+    t: np.ndarray
+    state: np.ndarray
+    ref: np.ndarray
+    u: np.ndarray
+    moments: np.ndarray
+    thrust_cmd: np.ndarray
+    thrust_sat: np.ndarray
+    thrust: np.ndarray
+    rotor_speed: np.ndarray
+    rule: np.ndarray
+    sat: np.ndarray
+    status: str = "ok"
+    reason: str = ""
+    meta: dict = field(default_factory=dict)
+
+    @property
+    def diverged(self) -> bool:
+        return self.status != "ok"
+
+    @property
+    def n(self) -> int:
+        return self.t.shape[0]
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.state[:, 0:3]
+
+    @property
+    def position_ref(self) -> np.ndarray:
+        return self.ref[:, 0:3]
+
+    @property
+    def attitude(self) -> np.ndarray:
+        """``[phi, theta, psi]`` in rad."""
+        return self.state[:, 6:9]
+
+    @property
+    def attitude_ref(self) -> np.ndarray:
+        """``[phi_d, theta_d, psi_d]`` in rad."""
+        return self.ref[:, [4, 5, 3]]
+
+    def errors(self) -> dict[str, np.ndarray]:
+        """Tracking errors ``reference - measured`` per axis (m or rad); psi wrapped to +-pi."""
+        e_psi = np.angle(np.exp(1j * (self.ref[:, 3] - self.state[:, 8])))
+        return {
+            "x": self.ref[:, 0] - self.state[:, 0],
+            "y": self.ref[:, 1] - self.state[:, 1],
+            "z": self.ref[:, 2] - self.state[:, 2],
+            "phi": self.ref[:, 4] - self.state[:, 6],
+            "theta": self.ref[:, 5] - self.state[:, 7],
+            "psi": e_psi,
+        }

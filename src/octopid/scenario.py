@@ -1,0 +1,637 @@
+"""Scenarios: TOML files validated with pydantic, presets, ``--set`` overrides.
+
+A scenario holds every number of the paper's Tables 1-4 in the printed units (RPM, rad,
+N, N m; angles may be written ``"pi/10"``), the timing, the initial state and the
+trajectory.  ``Scenario.compile()`` turns it into the plain arrays the compiled kernel
+runs on (SI units only).  Every problem is reported as one :class:`ScenarioError` line that
+names the key, the value and what was expected.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from functools import cached_property
+from importlib import resources
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    PrivateAttr,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
+
+from .airframe import RPM_TO_RAD_S, Airframe, layout, layout_names
+from .allocation import MODES, pack_allocator
+from .control.axis import new_state, pack_classic, pack_expert
+from .control.cascade import pack_limits
+from .trajectory import (
+    pack_figure_eight,
+    pack_helix,
+    pack_hover,
+    pack_step,
+    pack_waypoints,
+)
+
+__all__ = [
+    "Scenario",
+    "ScenarioError",
+    "CompiledScenario",
+    "load_scenario",
+    "preset_names",
+    "preset_path",
+    "preset_descriptions",
+    "apply_overrides",
+]
+
+
+class ScenarioError(ValueError):
+    """A scenario (file, preset or override) is invalid; ``str()`` is one line."""
+
+    def __init__(self, message: str, errors: list[str] | None = None):
+        super().__init__(message)
+        self.errors = errors or [message]
+
+
+# --------------------------------------------------------------------------------------------
+# Field types
+# --------------------------------------------------------------------------------------------
+
+_PI_RE = re.compile(
+    r"^\s*(?P<sign>[-+]?)\s*(?:(?P<num>\d+(?:\.\d*)?(?:[eE][-+]?\d+)?)\s*\*?\s*)?pi"
+    r"\s*(?:/\s*(?P<den>\d+(?:\.\d*)?(?:[eE][-+]?\d+)?))?\s*$"
+)
+
+
+def _number(v: Any) -> Any:
+    """Accept ints, floats and ``"[-][a*]pi[/b]"`` strings; reject bools and other strings."""
+    if isinstance(v, bool):
+        raise ValueError(f"expected a number, got the boolean {v!r}")
+    if isinstance(v, int):
+        return float(v)
+    if isinstance(v, str):
+        m = _PI_RE.match(v)
+        if not m:
+            raise ValueError("expected a number or an expression like 'pi/10' or '-2*pi/3'")
+        val = math.pi * float(m["num"] or 1.0) / float(m["den"] or 1.0)
+        return -val if m["sign"] == "-" else val
+    return v
+
+
+def _finite(v: float) -> float:
+    if not math.isfinite(v):
+        raise ValueError("expected a finite number")
+    return v
+
+
+def _not_nan(v: float) -> float:
+    if math.isnan(v):
+        raise ValueError("expected a number, not NaN")
+    return v
+
+
+Num = Annotated[float, BeforeValidator(_number)]
+Finite = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
+NonNeg = Annotated[float, BeforeValidator(_number), Field(ge=0.0, allow_inf_nan=False)]
+Pos = Annotated[float, BeforeValidator(_number), Field(gt=0.0, allow_inf_nan=False)]
+Vec3 = Annotated[list[Finite], Field(min_length=3, max_length=3)]
+Vec2 = Annotated[list[Finite], Field(min_length=2, max_length=2)]
+
+
+def _pair(v):
+    lo, hi = v
+    if math.isnan(lo) or math.isnan(hi):
+        raise ValueError("expected [min, max] without NaN")
+    if not lo < hi:
+        raise ValueError(f"expected [min, max] with min < max, got [{lo}, {hi}]")
+    return v
+
+
+Pair = Annotated[list[Num], Field(min_length=2, max_length=2)]
+
+
+class _Model(BaseModel):
+    model_config = ConfigDict(extra="forbid", strict=True, validate_default=True)
+
+
+# --------------------------------------------------------------------------------------------
+# Sections
+# --------------------------------------------------------------------------------------------
+
+
+class AirframeSpec(_Model):
+    """Table 1 (and the rotor limits of Table 4) in the printed units."""
+
+    layout: str = "paper"
+    mass_kg: Pos = 8.0
+    gravity_m_s2: Pos = 9.81
+    inertia_kg_m2: Annotated[list[Finite], Field(min_length=3, max_length=3)] | Annotated[
+        list[Annotated[list[Finite], Field(min_length=3, max_length=3)]],
+        Field(min_length=3, max_length=3),
+    ] = [0.83, 0.83, 1.65]
+    c_T: Pos = 8.33e-5
+    c_Q: Pos = 2.42e-6
+    arm_length_m: Pos = 0.721
+    speed_min_rpm: NonNeg = 100.0
+    speed_max_rpm: Pos = 3700.0
+    motor_time_constant_s: NonNeg = 0.0
+    failed_rotors: list[Annotated[int, Field(ge=1)]] = []
+    _airframe: Airframe | None = PrivateAttr(None)
+    _alloc_failed: tuple = PrivateAttr(())
+
+    @field_validator("layout")
+    @classmethod
+    def _layout(cls, v):
+        if v not in layout_names():
+            raise ValueError(f"expected one of {', '.join(layout_names())}")
+        return v
+
+    @model_validator(mode="after")
+    def _build(self):
+        pos, spins = layout(self.layout)
+        self._airframe = Airframe(
+            name=self.layout,
+            mass_kg=self.mass_kg,
+            gravity_m_s2=self.gravity_m_s2,
+            inertia_kg_m2=np.array(self.inertia_kg_m2, dtype=float),
+            c_T=self.c_T,
+            c_Q=self.c_Q,
+            arm_length_m=self.arm_length_m,
+            rotor_positions_m=pos * self.arm_length_m,
+            rotor_spins=spins,
+            speed_min_rad_s=self.speed_min_rpm * RPM_TO_RAD_S,
+            speed_max_rad_s=self.speed_max_rpm * RPM_TO_RAD_S,
+            motor_time_constant_s=self.motor_time_constant_s,
+            layout_name=self.layout,
+        )
+        n = self._airframe.n_rotors
+        bad = [k for k in self.failed_rotors if k > n]
+        if bad:
+            raise ValueError(f"failed_rotors: got {bad}; expected 1-based indices 1..{n}")
+        self._alloc_failed = tuple(k - 1 for k in self.failed_rotors)
+        return self
+
+    @property
+    def airframe(self) -> Airframe:
+        return self._airframe
+
+
+class LimitsSpec(_Model):
+    """Table 4 saturations (the rotor-speed limits live in ``airframe``)."""
+
+    thrust_N: Pair = [0.0, 156.0]
+    phi_d_rad: Pair = ["-pi/10", "pi/10"]
+    theta_d_rad: Pair = ["-pi/10", "pi/10"]
+    u_phi_Nm: Pair = [-20.0, 20.0]
+    u_theta_Nm: Pair = [-20.0, 20.0]
+    u_psi_Nm: Pair = [-13.0, 13.0]
+
+    @field_validator("thrust_N", "phi_d_rad", "theta_d_rad", "u_phi_Nm", "u_theta_Nm",
+                     "u_psi_Nm")
+    @classmethod
+    def _check_pair(cls, v):
+        return _pair(v)
+
+    @field_validator("phi_d_rad", "theta_d_rad")
+    @classmethod
+    def _tilt(cls, v):
+        if not (-math.pi / 2 < v[0] and v[1] < math.pi / 2):
+            raise ValueError("expected limits strictly inside (-pi/2, pi/2) (eq. 23 singularity)")
+        return v
+
+
+class ClassicGains(_Model):
+    """Classic PID (eq. 24, 26, 28); the options are off in paper mode."""
+
+    type: Literal["classic"]
+    kp: NonNeg
+    ki: NonNeg
+    kd: NonNeg
+    output_limits: Pair = [-math.inf, math.inf]
+    derivative_on: Literal["error", "measurement"] = "error"
+    anti_windup: Literal["none", "clamp", "conditional"] = "none"
+    integrator_limit: Annotated[float, BeforeValidator(_number), Field(gt=0.0)] = math.inf
+
+    @field_validator("output_limits")
+    @classmethod
+    def _check_pair(cls, v):
+        return _pair(v)
+
+    def pack(self) -> np.ndarray:
+        return pack_classic(self.kp, self.ki, self.kd, **self._options())
+
+    def _options(self):
+        return dict(
+            output_limits=tuple(self.output_limits),
+            derivative_on=self.derivative_on,
+            anti_windup=self.anti_windup,
+            integrator_limit=self.integrator_limit,
+        )
+
+
+class ExpertGains(ClassicGains):
+    """Expert PID (Sec. 3.1, Algorithm 1)."""
+
+    type: Literal["expert"]
+    M1: Pos
+    M2: NonNeg
+    C: Annotated[list[NonNeg], Field(min_length=4, max_length=4)]
+    k: Annotated[list[NonNeg], Field(min_length=5, max_length=5)]
+    eps: NonNeg
+    resolution: Literal["last", "first"] = "last"
+    rule3: Literal["printed", "grouped"] = "printed"
+
+    def pack(self) -> np.ndarray:
+        return pack_expert(self.kp, self.ki, self.kd, self.M1, self.M2, tuple(self.C),
+                           tuple(self.k), self.eps, resolution=self.resolution,
+                           rule3=self.rule3, **self._options())
+
+
+Gains = Annotated[ClassicGains | ExpertGains, Field(discriminator="type")]
+AXES = ("x", "y", "z", "phi", "theta", "psi")
+
+
+class GainsSpec(_Model):
+    """One controller per loop (Tables 2 and 3; psi is a classic PID in the paper)."""
+
+    x: Gains
+    y: Gains
+    z: Gains
+    phi: Gains
+    theta: Gains
+    psi: Gains
+
+
+class TimingSpec(_Model):
+    ts_s: Pos = 0.001
+    substeps: Annotated[int, Field(ge=1, le=1000)] = 1
+    duration_s: Pos = 60.0
+
+    @model_validator(mode="after")
+    def _steps(self):
+        n = self.duration_s / self.ts_s
+        if n > 5e8:
+            raise ValueError(f"duration_s / ts_s = {n:.3g} control steps; expected at most 5e8")
+        if abs(n - round(n)) > 1e-6 * max(n, 1.0):
+            raise ValueError(
+                f"duration_s = {self.duration_s} is not a whole number of ts_s = {self.ts_s}"
+            )
+        return self
+
+    @property
+    def n_steps(self) -> int:
+        return max(1, round(self.duration_s / self.ts_s))
+
+
+class InitialSpec(_Model):
+    position_m: Vec3 = [0.0, 0.0, 0.0]
+    velocity_m_s: Vec3 = [0.0, 0.0, 0.0]
+    attitude_rad: Annotated[list[Finite], Field(min_length=3, max_length=3)] = [0.0, 0.0, 0.0]
+    rates_rad_s: Vec3 = [0.0, 0.0, 0.0]
+
+    @field_validator("attitude_rad")
+    @classmethod
+    def _att(cls, v):
+        if abs(v[1]) >= math.pi / 2:
+            raise ValueError("expected |theta| < pi/2 (ZYX Euler singularity)")
+        return v
+
+
+class HelixSpec(_Model):
+    """Eq. 30 plus a climb z_d = z0 + climb_rate * max(t - climb_delay, 0) (assumption)."""
+
+    kind: Literal["helix"]
+    radius: Pos = 3.0
+    radius_y: Pos | None = None
+    frequency_hz: NonNeg = 0.02
+    climb_rate_m_s: Finite = 0.1
+    z0_m: Finite = 0.0
+    center_m: Vec2 = [0.0, 0.0]
+    climb_delay_s: NonNeg = 0.0
+    psi_d_rad: Finite = 0.0
+
+    def pack(self):
+        ry = self.radius if self.radius_y is None else self.radius_y
+        return pack_helix(self.radius, ry, self.frequency_hz, self.climb_rate_m_s, self.z0_m,
+                          self.center_m, self.climb_delay_s, self.psi_d_rad)
+
+
+class HoverSpec(_Model):
+    kind: Literal["hover"]
+    position_m: Vec3 = [0.0, 0.0, 0.0]
+    psi_d_rad: Finite = 0.0
+
+    def pack(self):
+        return pack_hover(self.position_m, self.psi_d_rad)
+
+
+class StepSpec(_Model):
+    kind: Literal["step"]
+    start_m: Vec3 = [0.0, 0.0, 0.0]
+    target_m: Vec3 = [1.0, 1.0, 1.0]
+    t_step_s: NonNeg = 1.0
+    psi_d_rad: Finite = 0.0
+
+    def pack(self):
+        return pack_step(self.start_m, self.target_m, self.t_step_s, self.psi_d_rad)
+
+
+class WaypointsSpec(_Model):
+    kind: Literal["waypoints"]
+    points_m: Annotated[list[Vec3], Field(min_length=1, max_length=1000)]
+    hold_s: NonNeg | list[NonNeg] = 2.0
+    speed_m_s: Annotated[float, BeforeValidator(_number), Field(gt=0.0)] = 1.0
+    start_m: Vec3 | None = None
+    psi_d_rad: Finite = 0.0
+
+    @model_validator(mode="after")
+    def _holds(self):
+        if isinstance(self.hold_s, list) and len(self.hold_s) != len(self.points_m):
+            raise ValueError(
+                f"hold_s: got {len(self.hold_s)} values for {len(self.points_m)} points; "
+                "expected one per point or a single number"
+            )
+        return self
+
+    def pack(self):
+        return pack_waypoints(self.points_m, self.hold_s, self.speed_m_s, self.start_m,
+                              self.psi_d_rad)
+
+
+class FigureEightSpec(_Model):
+    kind: Literal["figure-eight"]
+    amplitude_x_m: Pos = 3.0
+    amplitude_y_m: Pos = 3.0
+    frequency_hz: NonNeg = 0.02
+    z_m: Finite = 2.0
+    center_m: Vec2 = [0.0, 0.0]
+    psi_d_rad: Finite = 0.0
+
+    def pack(self):
+        return pack_figure_eight(self.amplitude_x_m, self.amplitude_y_m, self.frequency_hz,
+                                 self.z_m, self.center_m, self.psi_d_rad)
+
+
+Trajectory = Annotated[
+    HelixSpec | HoverSpec | StepSpec | WaypointsSpec | FigureEightSpec,
+    Field(discriminator="kind"),
+]
+
+
+class AllocationSpec(_Model):
+    mode: Literal["clip", "prioritized"] = "clip"
+
+
+class SafetySpec(_Model):
+    """Divergence detection: the run stops when one of these is exceeded."""
+
+    max_tilt_deg: Annotated[float, BeforeValidator(_number), Field(gt=0.0, lt=90.0)] = 80.0
+    max_position_error_m: Pos = 50.0
+
+
+class Scenario(_Model):
+    """A complete, validated simulation scenario."""
+
+    name: str = "scenario"
+    description: str = ""
+    assumptions: list[str] = []
+    airframe: AirframeSpec = AirframeSpec()
+    limits: LimitsSpec = LimitsSpec()
+    gains: GainsSpec
+    timing: TimingSpec = TimingSpec()
+    initial: InitialSpec = InitialSpec()
+    trajectory: Trajectory
+    allocation: AllocationSpec = AllocationSpec()
+    safety: SafetySpec = SafetySpec()
+
+    def compile(self) -> CompiledScenario:
+        """The arrays the kernel runs on (cached; the scenario is treated as immutable)."""
+        return self._compiled
+
+    @cached_property
+    def _compiled(self) -> CompiledScenario:
+        af = self.airframe.airframe
+        par = np.vstack([getattr(self.gains, a).pack() for a in AXES])
+        st = np.vstack([new_state() for _ in AXES])
+        lim = self.limits
+        limits = pack_limits(
+            thrust_min_N=lim.thrust_N[0], thrust_max_N=lim.thrust_N[1],
+            phi_d_min_rad=lim.phi_d_rad[0], phi_d_max_rad=lim.phi_d_rad[1],
+            theta_d_min_rad=lim.theta_d_rad[0], theta_d_max_rad=lim.theta_d_rad[1],
+            u_phi_min_Nm=lim.u_phi_Nm[0], u_phi_max_Nm=lim.u_phi_Nm[1],
+            u_theta_min_Nm=lim.u_theta_Nm[0], u_theta_max_Nm=lim.u_theta_Nm[1],
+            u_psi_min_Nm=lim.u_psi_Nm[0], u_psi_max_Nm=lim.u_psi_Nm[1],
+        )
+        ini = self.initial
+        x0 = np.array([*ini.position_m, *ini.velocity_m_s, *ini.attitude_rad, *ini.rates_rad_s])
+        w0 = np.full(af.n_rotors, af.hover_speed_rad_s)
+        w0[list(self.airframe._alloc_failed)] = 0.0
+        meta = {
+            "scenario": self.name,
+            "layout": af.layout_name,
+            "n_rotors": af.n_rotors,
+            "mass_kg": af.mass_kg,
+            "weight_N": af.weight_N,
+            "hover_speed_rad_s": af.hover_speed_rad_s,
+            "speed_min_rpm": self.airframe.speed_min_rpm,
+            "speed_max_rpm": self.airframe.speed_max_rpm,
+            "rotor_thrust_max_N": af.max_thrust_N,
+            "thrust_max_N": lim.thrust_N[1],
+            "ts_s": self.timing.ts_s,
+            "substeps": self.timing.substeps,
+            "duration_s": self.timing.duration_s,
+            "allocation": self.allocation.mode,
+            "trajectory": self.trajectory.kind,
+            "controllers": {a: getattr(self.gains, a).type for a in AXES},
+        }
+        return CompiledScenario(
+            airframe=af,
+            x0=x0,
+            w0=w0,
+            plant=af.plant_params(),
+            alloc=pack_allocator(af, self.airframe._alloc_failed),
+            alloc_mode=MODES[self.allocation.mode],
+            par=par,
+            st=st,
+            lim=limits,
+            traj=self.trajectory.pack(),
+            ts=self.timing.ts_s,
+            substeps=self.timing.substeps,
+            n_steps=self.timing.n_steps,
+            max_tilt_rad=math.radians(self.safety.max_tilt_deg),
+            max_position_error_m=self.safety.max_position_error_m,
+            meta=meta,
+        )
+
+
+@dataclass(frozen=True)
+class CompiledScenario:
+    """Plain arrays and numbers for the compiled kernel (SI units)."""
+
+    airframe: Airframe
+    x0: np.ndarray
+    w0: np.ndarray
+    plant: np.ndarray
+    alloc: np.ndarray
+    alloc_mode: int
+    par: np.ndarray
+    st: np.ndarray
+    lim: np.ndarray
+    traj: np.ndarray
+    ts: float
+    substeps: int
+    n_steps: int
+    max_tilt_rad: float
+    max_position_error_m: float
+    meta: dict
+
+
+# --------------------------------------------------------------------------------------------
+# Loading, presets, overrides, error messages
+# --------------------------------------------------------------------------------------------
+
+_TAGS = {"classic", "expert", "helix", "hover", "step", "waypoints", "figure-eight"}
+
+
+def _format_errors(err: ValidationError, source: str) -> ScenarioError:
+    lines = []
+    for e in err.errors():
+        loc = [str(p) for p in e["loc"] if not (isinstance(p, str) and p in _TAGS)]
+        # pydantic names the failing union member / validator; keep only the user's keys
+        loc = [p for p in loc if not p.startswith(("function-", "list[", "nullable"))]
+        key = ".".join(loc) or "(top level)"
+        msg = e["msg"].removeprefix("Value error, ")
+        kind = e["type"]
+        if kind == "missing":
+            lines.append(f"{key}: required key is missing")
+        elif kind == "extra_forbidden":
+            lines.append(f"{key} = {e['input']!r}: unknown key")
+        elif kind == "union_tag_invalid":
+            lines.append(f"{key}: {msg}")
+        elif kind == "union_tag_not_found":
+            lines.append(f"{key}: missing the '{e['ctx']['discriminator'].strip(chr(39))}' key")
+        else:
+            lines.append(f"{key} = {e['input']!r}: {msg}")
+    # de-duplicate (a union may report the same key twice)
+    seen = []
+    for ln in lines:
+        if ln not in seen:
+            seen.append(ln)
+    first = f"{source}: {seen[0]}"
+    if len(seen) > 1:
+        first += f" (and {len(seen) - 1} more: {'; '.join(seen[1:3])}{' ...' if len(seen) > 3 else ''})"
+    return ScenarioError(first, [f"{source}: {s}" for s in seen])
+
+
+def _presets_dir():
+    return resources.files("octopid") / "presets"
+
+
+def preset_names() -> list[str]:
+    """Names of the scenario presets shipped with the package."""
+    return sorted(p.name[:-5] for p in _presets_dir().iterdir() if p.name.endswith(".toml"))
+
+
+def preset_path(name: str):
+    p = _presets_dir() / f"{name}.toml"
+    if not p.is_file():
+        raise ScenarioError(
+            f"scenario: {name!r} is neither a file nor a preset; presets: {', '.join(preset_names())}"
+        )
+    return p
+
+
+def preset_descriptions() -> dict[str, str]:
+    out = {}
+    for name in preset_names():
+        raw = tomllib.loads(preset_path(name).read_text())
+        out[name] = raw.get("description", "")
+    return out
+
+
+def _parse_value(text: str):
+    """A ``--set`` value: TOML syntax (5, 1e-3, true, [1, 2], "pi/10"), else a bare string."""
+    try:
+        return tomllib.loads(f"v = {text}")["v"]
+    except tomllib.TOMLDecodeError:
+        return text.strip()
+
+
+def apply_overrides(raw: dict, overrides) -> dict:
+    """Apply ``key.path=value`` overrides (strings) or a ``{dotted: value}`` mapping to ``raw``."""
+    items = overrides.items() if isinstance(overrides, dict) else overrides
+    for item in items:
+        if isinstance(item, str):
+            if "=" not in item:
+                raise ScenarioError(
+                    f"--set {item!r}: expected KEY=VALUE with a dotted key, e.g. gains.x.kp=5"
+                )
+            key, text = item.split("=", 1)
+            value = _parse_value(text)
+        else:
+            key, value = item
+        key = key.strip()
+        parts = key.split(".")
+        if not key or any(not p for p in parts):
+            raise ScenarioError(f"--set {key!r}: expected a dotted key such as gains.x.kp")
+        node = raw
+        for i, p in enumerate(parts[:-1]):
+            nxt = node.get(p)
+            if nxt is None:
+                nxt = node[p] = {}
+            elif not isinstance(nxt, dict):
+                raise ScenarioError(
+                    f"--set {key}: {'.'.join(parts[: i + 1])} is a value, not a table"
+                )
+            node = nxt
+        node[parts[-1]] = value
+    return raw
+
+
+def load_scenario(path_or_preset, overrides=()) -> Scenario:
+    """Load, override and validate a scenario.
+
+    Parameters
+    ----------
+    path_or_preset : str or Path
+        A TOML file, or the name of a shipped preset (``octopid presets``).
+    overrides : sequence of "dotted.key=value" strings, or a mapping {dotted key: value}
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the key, the value and what was expected.
+    """
+    src = str(path_or_preset)
+    p = Path(src)
+    if p.suffix == ".toml" or p.exists():
+        if not p.is_file():
+            raise ScenarioError(f"scenario: file {src!r} not found")
+        text = p.read_text()
+        source = p.name
+    else:
+        text = preset_path(src).read_text()
+        source = f"preset {src!r}"
+    try:
+        raw = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    raw = apply_overrides(raw, overrides)
+    try:
+        sc = Scenario.model_validate(raw)
+    except ValidationError as exc:
+        raise _format_errors(exc, source) from None
+    try:
+        sc.compile()
+    except ValueError as exc:
+        raise ScenarioError(f"{source}: {exc}") from None
+    return sc
