@@ -597,20 +597,26 @@ def apply_overrides(raw: dict, overrides) -> dict:
     return raw
 
 
-def load_scenario(path_or_preset, overrides=()) -> Scenario:
-    """Load, override and validate a scenario.
+def _merge(base: dict, top: dict) -> dict:
+    """Deep-merge ``top`` into a copy of ``base`` (tables merge, values replace).
 
-    Parameters
-    ----------
-    path_or_preset : str or Path
-        A TOML file, or the name of a shipped preset (``octopid presets``).
-    overrides : sequence of "dotted.key=value" strings, or a mapping {dotted key: value}
-
-    Raises
-    ------
-    ScenarioError
-        One line naming the key, the value and what was expected.
+    A table whose ``type`` or ``kind`` differs from the base's (a classic PID replacing an
+    expert one, another trajectory) replaces the base table instead of merging into it.
     """
+    out = dict(base)
+    for k, v in top.items():
+        old = out.get(k)
+        if isinstance(v, dict) and isinstance(old, dict) and all(
+            v.get(tag, old.get(tag)) == old.get(tag) for tag in ("type", "kind")
+        ):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = v
+    return out
+
+
+def _load_raw(path_or_preset, chain) -> tuple[dict, str]:
+    """Read a TOML scenario (file or preset) and resolve its ``extends`` chain."""
     src = str(path_or_preset)
     p = Path(src)
     if p.suffix == ".toml" or p.exists():
@@ -618,13 +624,45 @@ def load_scenario(path_or_preset, overrides=()) -> Scenario:
             raise ScenarioError(f"scenario: file {src!r} not found")
         text = p.read_text()
         source = p.name
+        base_dir = p.parent
     else:
         text = preset_path(src).read_text()
         source = f"preset {src!r}"
+        base_dir = None
     try:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ScenarioError(f"{source}: not valid TOML: {exc}") from None
+    parent = raw.pop("extends", None)
+    if parent is None:
+        return raw, source
+    if not isinstance(parent, str) or not parent:
+        raise ScenarioError(f"{source}: extends = {parent!r}: expected a preset name or a path")
+    if parent in chain or len(chain) > 16:
+        raise ScenarioError(f"{source}: extends = {parent!r}: circular 'extends' chain")
+    if base_dir is not None and not Path(parent).is_absolute() and (base_dir / parent).exists():
+        parent = str(base_dir / parent)
+    base, _ = _load_raw(parent, (*chain, src))
+    return _merge(base, raw), source
+
+
+def load_scenario(path_or_preset, overrides=()) -> Scenario:
+    """Load, override and validate a scenario.
+
+    Parameters
+    ----------
+    path_or_preset : str or Path
+        A TOML file, or the name of a shipped preset (``octopid presets``).  A file may
+        start from another scenario with ``extends = "paper"`` (a preset or a path relative
+        to the file) and give only what differs; tables are merged key by key.
+    overrides : sequence of "dotted.key=value" strings, or a mapping {dotted key: value}
+
+    Raises
+    ------
+    ScenarioError
+        One line naming the key, the value and what was expected.
+    """
+    raw, source = _load_raw(path_or_preset, ())
     raw = apply_overrides(raw, overrides)
     try:
         sc = Scenario.model_validate(raw)
