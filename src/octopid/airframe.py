@@ -25,6 +25,7 @@ __all__ = [
     "Airframe",
     "RPM_TO_RAD_S",
     "effectiveness_matrix",
+    "effectiveness_rank",
     "layout",
     "layout_names",
     "preset",
@@ -123,8 +124,9 @@ def _layout_coax_x8(separation=0.1):
     """ArduPilot "OctaQuad X" (X8, coaxial): four arms at 45/135/-135/-45 deg.
 
     ArduPilot's numbering: each arm carries two counter-rotating rotors (1/6 at 45 deg,
-    2/5 at -45, 3/8 at -135, 4/7 at 135); we place motors 1-4 on top and 5-8 below.  ``separation`` is the vertical distance between the two rotors of a
-    pair in units of d (it does not change C_A since every thrust is along body z).
+    2/5 at -45, 3/8 at -135, 4/7 at 135); we place motors 1-4 on top and 5-8 below.
+    ``separation`` is the vertical distance between the two rotors of a pair in units of d
+    (it does not change C_A since every thrust is along body z).
     """
     h = 0.5 * separation
     table = [
@@ -194,13 +196,27 @@ def effectiveness_matrix(positions_m, spins, c_T, c_Q):
     return C
 
 
+def effectiveness_rank(C) -> int:
+    """Rank of C_A with each row scaled to unit maximum (thrust and torque rows differ by
+    orders of magnitude); an all-zero row (an uncontrollable axis) counts as rank-deficient."""
+    C = np.asarray(C, dtype=float)
+    if C.size == 0:
+        return 0
+    scale = np.max(np.abs(C), axis=1, keepdims=True)
+    scale[scale == 0.0] = 1.0
+    return int(np.linalg.matrix_rank(C / scale))
+
+
 # --------------------------------------------------------------------------------------------
 # Airframe
 # --------------------------------------------------------------------------------------------
 
 
 def _finite_positive(fieldname, value):
-    v = float(value)
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ValueError(f"airframe.{fieldname}: got {value!r}; expected a finite number > 0") from None
     if not math.isfinite(v) or v <= 0.0:
         raise ValueError(f"airframe.{fieldname}: got {value!r}; expected a finite number > 0")
     return v
@@ -257,7 +273,10 @@ class Airframe:
         set_(self, "c_Q", _finite_positive("c_Q", self.c_Q))
         set_(self, "arm_length_m", _finite_positive("arm_length_m", self.arm_length_m))
         set_(self, "speed_max_rad_s", _finite_positive("speed_max_rad_s", self.speed_max_rad_s))
-        smin = float(self.speed_min_rad_s)
+        try:
+            smin = float(self.speed_min_rad_s)
+        except (TypeError, ValueError):
+            smin = math.nan
         if not math.isfinite(smin) or smin < 0.0:
             raise ValueError(
                 f"airframe.speed_min_rad_s: got {self.speed_min_rad_s!r}; expected a finite number >= 0"
@@ -268,7 +287,10 @@ class Airframe:
                 f"speed_max_rad_s = {self.speed_max_rad_s!r}"
             )
         set_(self, "speed_min_rad_s", smin)
-        tau = float(self.motor_time_constant_s)
+        try:
+            tau = float(self.motor_time_constant_s)
+        except (TypeError, ValueError):
+            tau = math.nan
         if not math.isfinite(tau) or tau < 0.0:
             raise ValueError(
                 f"airframe.motor_time_constant_s: got {self.motor_time_constant_s!r}; "
@@ -301,7 +323,9 @@ class Airframe:
                 f"airframe.rotor_positions_m: got shape {P.shape}; expected (n, 3) with n >= 4"
             )
         if not np.all(np.isfinite(P)):
-            raise ValueError("airframe.rotor_positions_m: got non-finite values; expected finite")
+            raise ValueError(
+                f"airframe.rotor_positions_m: got {P.tolist()}; expected finite values"
+            )
         S = np.array(self.rotor_spins, dtype=float)
         if S.shape != (P.shape[0],):
             raise ValueError(
@@ -315,7 +339,7 @@ class Airframe:
         set_(self, "rotor_positions_m", P)
         set_(self, "rotor_spins", S)
         C = self.effectiveness
-        rank = np.linalg.matrix_rank(C / np.max(np.abs(C), axis=1, keepdims=True))
+        rank = effectiveness_rank(C)
         if rank < 4:
             raise ValueError(
                 f"airframe.rotor_positions_m: the layout gives an effectiveness matrix C_A of "

@@ -28,6 +28,8 @@ from typing import NamedTuple
 import numpy as np
 from numba import njit
 
+from .airframe import effectiveness_rank
+
 __all__ = [
     "MODES",
     "AllocationResult",
@@ -73,8 +75,7 @@ def mixer_matrix(effectiveness, failed_rotors=()) -> np.ndarray:
     failed = _failed_set(failed_rotors, n)
     active = np.array([k not in failed for k in range(n)])
     Ca = C[:, active]
-    scale = np.max(np.abs(C), axis=1, keepdims=True)
-    rank = np.linalg.matrix_rank(Ca / scale)
+    rank = effectiveness_rank(Ca)
     if rank < 4:
         raise ValueError(
             f"failed_rotors: got {sorted(k + 1 for k in failed)} (1-based); the remaining "

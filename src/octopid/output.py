@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from .dynamics import STATE_NAMES
-from .result import REF_NAMES, U_NAMES, AXES, Result
+from .result import AXES, REF_NAMES, U_NAMES, Result
 
 __all__ = ["atomic_write", "write_json", "write_timeseries_csv", "timeseries_columns"]
 

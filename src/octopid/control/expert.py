@@ -1,0 +1,326 @@
+"""Expert PID controller, paper Sec. 3.1 (rules 1-5, eq. 11-17) and Algorithm 1 (Sec. 5).
+
+Every rule uses the same PID term ``P = kp e(t) + kd de(t)/ts + ki e_i(t)`` (eq. 11-17) and
+sets ``u(t)`` from it, either absolutely (rules 1 and 5) or incrementally on top of
+``u(t-1)`` (rules 2 and 4); rule 3 holds. Each rule therefore reduces to a pair ``(a, b)``
+with ``u = a + b P``, chosen by :func:`_expert_rules` from ``e``, ``de``, ``de1`` alone.
+The compiled kernel :func:`_expert_update` works on the packed rows of
+:mod:`octopid.control.axis`; :class:`ExpertPID` is a thin wrapper that calls it.
+
+See ``docs/expert-pid.md`` for the interpretation choices and the paper's ambiguities.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from .axis import (
+    AW,
+    C1,
+    E1,
+    E2,
+    EPS,
+    K1,
+    K2,
+    K3,
+    K4,
+    K5,
+    KD,
+    KI,
+    KP,
+    NSTEP,
+    RESOLUTION,
+    RULE,
+    RULE3,
+    TIER,
+    UMAX,
+    UMIN,
+    UPREV,
+    new_state,
+    pack_expert,
+)
+from .axis import M1 as _M1
+from .axis import M2 as _M2
+from .pid import _check_ts, _clip, _commit, _measurement, _pid_parts, _pushes_into_limit
+
+__all__ = ["ExpertPID"]
+
+
+@njit(cache=True)
+def _sign(x):
+    """-1, 0 or 1; sign products avoid the underflow of ``e*de`` for tiny values."""
+    if x > 0.0:
+        return 1
+    if x < 0.0:
+        return -1
+    return 0
+
+
+@njit(cache=True)
+def _expert_rules(par, e, de, de1, uprev):
+    """Select the rule of Algorithm 1 that sets ``u(t)``.
+
+    Parameters
+    ----------
+    par : numpy.ndarray
+        Expert parameter row.
+    e, de, de1 : float
+        ``e(t)``, ``de(t) = e(t) - e(t-1)``, ``de(t-1) = e(t-1) - e(t-2)``.
+    uprev : float
+        ``u(t-1)`` (the saturated output of the previous step).
+
+    Returns
+    -------
+    a, b : float
+        ``u(t) = a + b P`` with ``P`` the PID term of eq. 11-17.
+    rule : int
+        Rule that set ``u`` (0 when none fired, then ``u = u(t-1)``).
+    tier : int
+        Rule-1 tier 1..4 when ``rule == 1``, else 0.
+
+    Notes
+    -----
+    Rule blocks, in order (``"last"``: each block whose condition holds overwrites;
+    ``"first"``: blocks after the first one that holds are skipped):
+
+    1. eq. 11: ``|e| > M1`` -> ``C1 P``; elif ``> 0.7 M1`` -> ``C2 P``; elif ``> 0.5 M1`` ->
+       ``C3 P``; elif ``> 0.2 M1`` -> ``C4 P``.
+    2. eq. 12-13: ``e de > 0 or de == 0`` -> ``u(t-1) + (k1 if |e| >= M2 else k2) P``.
+    3. eq. 14: ``(e de < 0 and de de1 > 0) or e == 0`` ("printed") or
+       ``e de < 0 and (de de1 > 0 or e == 0)`` ("grouped") -> ``u = u`` (keeps the value u
+       has at this point).
+    4. eq. 15-16: ``e de < 0 and de de1 < 0`` -> ``u(t-1) + (k3 if |e| >= M2 else k4) P``.
+    5. eq. 17: ``|e| <= eps`` -> ``k5 P``.
+    """
+    first_match = par[RESOLUTION] == 1.0
+    grouped = par[RULE3] == 1.0
+    s_ede = _sign(e) * _sign(de)
+    s_dd = _sign(de) * _sign(de1)
+    ae = abs(e)
+
+    a = uprev
+    b = 0.0
+    rule = 0
+    tier = 0
+
+    # Rule 1 (eq. 11, Algorithm 1 lines 1-16)
+    m1 = par[_M1]
+    if ae > m1:
+        tier = 1
+    elif ae > 0.7 * m1:
+        tier = 2
+    elif ae > 0.5 * m1:
+        tier = 3
+    elif ae > 0.2 * m1:
+        tier = 4
+    if tier > 0:
+        a = 0.0
+        b = par[C1 + tier - 1]
+        rule = 1
+
+    # Rule 2 (eq. 12-13, lines 17-24)
+    if rule == 0 or not first_match:
+        if s_ede > 0 or de == 0.0:
+            a = uprev
+            b = par[K1] if ae >= par[_M2] else par[K2]
+            rule = 2
+            tier = 0
+
+    # Rule 3 (eq. 14, lines 25-28): u(t) = u(t), i.e. keep the current (a, b)
+    if rule == 0 or not first_match:
+        if grouped:
+            c3 = s_ede < 0 and (s_dd > 0 or e == 0.0)
+        else:
+            c3 = (s_ede < 0 and s_dd > 0) or e == 0.0
+        if c3:
+            rule = 3
+            tier = 0
+
+    # Rule 4 (eq. 15-16, lines 29-36)
+    if rule == 0 or not first_match:
+        if s_ede < 0 and s_dd < 0:
+            a = uprev
+            b = par[K3] if ae >= par[_M2] else par[K4]
+            rule = 4
+            tier = 0
+
+    # Rule 5 (eq. 17, lines 37-40)
+    if rule == 0 or not first_match:
+        if ae <= par[EPS]:
+            a = 0.0
+            b = par[K5]
+            rule = 5
+            tier = 0
+
+    return a, b, rule, tier
+
+
+@njit(cache=True)
+def _expert_update(par, st, e, y, ts):
+    """One step of the Expert PID (Sec. 3.1, eq. 11-17, Algorithm 1).
+
+    ``de`` and ``de1`` are 0 on the first step, ``de1`` also on the second; ``e_i += e ts``;
+    ``P = kp e + kd de/ts + ki e_i``; the rules (:func:`_expert_rules`) give
+    ``u = a + b P``; the output limits clamp ``u`` and the clamped value is stored as
+    ``u(t-1)``. Derivative-on-measurement and anti-windup change only ``P`` / ``e_i``.
+
+    Parameters
+    ----------
+    par : numpy.ndarray
+        Parameter row from :func:`~octopid.control.axis.pack_expert`.
+    st : numpy.ndarray
+        State row, updated in place (``RULE`` and ``TIER`` record the acting rule).
+    e, y, ts : float
+        Error, measurement (used only for derivative on measurement) and sample time.
+
+    Returns
+    -------
+    float
+        Saturated output ``u(t)``.
+    """
+    n = st[NSTEP]
+    pd, de, ei_old, ei = _pid_parts(par, st, e, y, ts)
+    de1 = st[E1] - st[E2] if n >= 2.0 else 0.0
+    a, b, rule, tier = _expert_rules(par, e, de, de1, st[UPREV])
+    ki = par[KI]
+    u = a if b == 0.0 else a + b * (pd + ki * ei)
+    if par[AW] == 2.0:
+        u0 = a if b == 0.0 else a + b * (pd + ki * ei_old)
+        if _pushes_into_limit(par, u0, e):
+            ei = ei_old
+            u = u0
+    u = _clip(u, par[UMIN], par[UMAX])
+    _commit(st, e, y, ei, u, float(rule), float(tier))
+    return u
+
+
+class ExpertPID:
+    """Expert PID controller of the paper (Sec. 3.1, eq. 11-17, Algorithm 1).
+
+    A thin wrapper around the compiled kernel :func:`_expert_update`.
+
+    Parameters
+    ----------
+    kp, ki, kd : float
+        Gains of the PID term ``P`` (finite, ``>= 0``).
+    ts : float
+        Sample time in seconds (finite, ``> 0``).
+    M1 : float
+        Rule-1 threshold (``> 0``).
+    M2 : float
+        Strong/weak threshold of rules 2 and 4 (``>= 0``).
+    C : sequence of 4 float
+        ``(C1, C2, C3, C4)``, rule-1 tier gains.
+    k : sequence of 5 float
+        ``(k1, ..., k5)``, gains of rules 2, 4 and 5.
+    eps : float
+        Rule-5 threshold (``>= 0``).
+    resolution : {"last", "first"}, optional
+        ``"last"`` (Algorithm 1 as printed: the last rule that holds sets ``u``) or
+        ``"first"`` (the first rule that holds sets ``u``).
+    rule3 : {"printed", "grouped"}, optional
+        Reading of the rule-3 condition, see :func:`~octopid.control.axis.pack_expert`.
+    output_limits, derivative_on, anti_windup, integrator_limit
+        As for :class:`~octopid.control.PID`.
+
+    Attributes
+    ----------
+    params : numpy.ndarray
+        Packed parameter row.
+    state : numpy.ndarray
+        State row, updated in place by :meth:`update`.
+    ts : float
+        Sample time.
+    rule : int
+        Rule (1-5) that set ``u`` on the last update, 0 when none fired (``u = u(t-1)``).
+    tier : int
+        Rule-1 tier (1-4) when ``rule == 1``, else 0.
+
+    Raises
+    ------
+    ValueError
+        If a parameter is invalid (the message names it, the value and what was expected).
+    """
+
+    def __init__(
+        self,
+        kp,
+        ki,
+        kd,
+        ts,
+        M1,
+        M2,
+        C,
+        k,
+        eps,
+        *,
+        resolution: str = "last",
+        rule3: str = "printed",
+        output_limits=(None, None),
+        derivative_on: str = "error",
+        anti_windup: str = "none",
+        integrator_limit=None,
+    ):
+        self.params = pack_expert(
+            kp,
+            ki,
+            kd,
+            M1,
+            M2,
+            C,
+            k,
+            eps,
+            resolution=resolution,
+            rule3=rule3,
+            output_limits=output_limits,
+            derivative_on=derivative_on,
+            anti_windup=anti_windup,
+            integrator_limit=integrator_limit,
+        )
+        self.ts = _check_ts(ts)
+        self.derivative_on = derivative_on
+        self.state = new_state()
+
+    @property
+    def rule(self) -> int:
+        """Rule that set ``u`` on the last update (0: none, ``u = u(t-1)``)."""
+        return int(self.state[RULE])
+
+    @property
+    def tier(self) -> int:
+        """Rule-1 tier (1..4) of the last update when ``rule == 1``, else 0."""
+        return int(self.state[TIER])
+
+    def update(self, e, y=None) -> float:
+        """Advance one sample and return ``u(t)``.
+
+        Parameters
+        ----------
+        e : float
+            Tracking error ``e(t) = r(t) - y(t)``.
+        y : float, optional
+            Measurement ``y(t)``; required only with ``derivative_on="measurement"``.
+
+        Returns
+        -------
+        float
+            Saturated control output.
+
+        Raises
+        ------
+        ValueError
+            If ``y`` is missing while ``derivative_on="measurement"``.
+        """
+        yv = _measurement(y, self.derivative_on)
+        return float(_expert_update(self.params, self.state, float(e), yv, self.ts))
+
+    def reset(self) -> None:
+        """Clear the history, the integral, ``u(t-1)``, ``rule`` and ``tier`` (in place)."""
+        self.state[:] = 0.0
+
+    def __repr__(self) -> str:
+        p = self.params
+        return (
+            f"ExpertPID(kp={p[KP]}, ki={p[KI]}, kd={p[KD]}, ts={self.ts}, M1={p[_M1]}, "
+            f"M2={p[_M2]}, ...)"
+        )

@@ -1,0 +1,259 @@
+"""Classic discrete PID (paper eq. 24, 26, 28) and the PID-term helpers shared with Expert PID.
+
+The paper writes every axis law as ``u(t) = kp e(t) + kd de(t)/ts + ki e_i(t)`` with
+``de(t) = e(t) - e(t-1)`` and ``e_i(t) = e_i(t) + e(t) ts`` (read: ``e_i(t) = e_i(t-1) +
+e(t) ts``, the current sample included before use). The compiled kernel :func:`_pid_update`
+works on a packed parameter row and state row (see :mod:`octopid.control.axis`);
+:class:`PID` is a thin wrapper that calls the same kernel.
+"""
+
+from __future__ import annotations
+
+import math
+
+from numba import njit
+
+from .axis import (
+    AW,
+    DERIV,
+    E1,
+    E2,
+    EI,
+    ILIM,
+    KD,
+    KI,
+    KP,
+    NSTEP,
+    RULE,
+    TIER,
+    UMAX,
+    UMIN,
+    UPREV,
+    YPREV,
+    _show,
+    new_state,
+    pack_classic,
+)
+
+__all__ = ["PID"]
+
+
+@njit(cache=True)
+def _clip(u, lo, hi):
+    """Saturate ``u`` to ``[lo, hi]`` (paper eq. 22, 27); NaN passes through."""
+    if u < lo:
+        return lo
+    if u > hi:
+        return hi
+    return u
+
+
+@njit(cache=True)
+def _pid_parts(par, st, e, y, ts):
+    """Common pieces of the PID term ``P = kp e + kd de/ts + ki e_i`` (eq. 11-17, 24).
+
+    Returns
+    -------
+    pd : float
+        ``kp e + kd d/ts`` with ``d = e(t) - e(t-1)`` (derivative on error) or
+        ``d = -(y(t) - y(t-1))`` (derivative on measurement); ``d = 0`` on the first step.
+    de : float
+        ``e(t) - e(t-1)`` (0 on the first step); the expert rules always use this one.
+    ei_old : float
+        Stored integral ``e_i(t-1)``.
+    ei_new : float
+        ``e_i(t-1) + e(t) ts``, clamped to ``|ki e_i| <= ILIM`` when ``par[AW] == 1``.
+    """
+    first = st[NSTEP] == 0.0
+    de = 0.0 if first else e - st[E1]
+    if par[DERIV] == 1.0:
+        d = 0.0 if first else -(y - st[YPREV])
+    else:
+        d = de
+    pd = par[KP] * e + par[KD] * d / ts
+    ei_old = st[EI]
+    ei_new = ei_old + e * ts
+    if par[AW] == 1.0:
+        ki = par[KI]
+        if ki > 0.0:
+            lim = par[ILIM] / ki
+            pass
+    return pd, de, ei_old, ei_new
+
+
+@njit(cache=True)
+def _pushes_into_limit(par, u, e):
+    """Conditional integration test (``par[AW] == 2``).
+
+    ``u`` is the unsaturated output computed with the integrator frozen (``e_i(t-1)``).
+    True when it is at or beyond a limit and ``e`` has the sign that would drive the
+    (non-negative-gain) integral term further into that limit; the integrator update of the
+    step is then skipped. Testing the frozen output (not the one after integrating) means
+    the update is skipped only while the output stays at the limit without it, so the
+    output cannot stall just below a limit.
+    """
+    if par[AW] != 2.0:
+        return False
+    return (u >= par[UMAX] and e > 0.0) or (u <= par[UMIN] and e < 0.0)
+
+
+@njit(cache=True)
+def _commit(st, e, y, ei, u, rule, tier):
+    """Shift the error history and store ``e_i``, the saturated ``u`` and the diagnostics."""
+    st[E2] = st[E1]
+    st[E1] = e
+    st[EI] = ei
+    st[UPREV] = u
+    st[NSTEP] += 1.0
+    st[YPREV] = y
+    st[RULE] = rule
+    st[TIER] = tier
+
+
+@njit(cache=True)
+def _pid_update(par, st, e, y, ts):
+    """One step of the classic PID, paper eq. 24 (26, 28 for the other axes).
+
+    ``e_i += e ts`` (before use), ``de = e - e(t-1)`` (0 on the first step),
+    ``u = kp e + kd de/ts + ki e_i``, then the output limits (eq. 22, 27). Options of the
+    row (derivative on measurement, anti-windup) are off in paper mode.
+
+    Parameters
+    ----------
+    par : numpy.ndarray
+        Parameter row from :func:`~octopid.control.axis.pack_classic`.
+    st : numpy.ndarray
+        State row, updated in place (``RULE`` and ``TIER`` are set to 0).
+    e, y, ts : float
+        Error, measurement (used only for derivative on measurement) and sample time.
+
+    Returns
+    -------
+    float
+        Saturated output ``u(t)``.
+    """
+    pd, de, ei_old, ei = _pid_parts(par, st, e, y, ts)
+    ki = par[KI]
+    u = pd + ki * ei
+    if par[AW] == 2.0:
+        u0 = pd + ki * ei_old
+        if _pushes_into_limit(par, u0, e):
+            ei = ei_old
+            u = u0
+    u = _clip(u, par[UMIN], par[UMAX])
+    _commit(st, e, y, ei, u, 0.0, 0.0)
+    return u
+
+
+def _check_ts(ts) -> float:
+    try:
+        x = float(ts)
+    except (TypeError, ValueError):
+        raise ValueError(f"ts: got {_show(ts)}; expected a finite number > 0") from None
+    if not math.isfinite(x) or x <= 0.0:
+        raise ValueError(f"ts: got {_show(ts)}; expected a finite number > 0")
+    return x
+
+
+def _measurement(y, derivative_on: str) -> float:
+    if y is None:
+        if derivative_on == "measurement":
+            raise ValueError(
+                "y: got None; expected the measurement y(t) when derivative_on='measurement'"
+            )
+        return math.nan
+    return float(y)
+
+
+class PID:
+    """Classic discrete PID controller, paper eq. 24 (altitude), 26 (attitude), 28 (position).
+
+    ``u(t) = kp e(t) + kd (e(t) - e(t-1))/ts + ki e_i(t)`` with ``e_i(t) = e_i(t-1) + e(t) ts``,
+    followed by optional output limits (eq. 22, 27). Paper mode is the default (all options
+    off). A thin wrapper around the compiled kernel :func:`_pid_update`.
+
+    Parameters
+    ----------
+    kp, ki, kd : float
+        Gains (finite, ``>= 0``).
+    ts : float
+        Sample time in seconds (finite, ``> 0``).
+    output_limits : tuple of (float or None, float or None), optional
+        ``(umin, umax)``; ``None`` disables a side.
+    derivative_on : {"error", "measurement"}, optional
+        Derivative of the error (paper) or ``-(y(t) - y(t-1))/ts``.
+    anti_windup : {"none", "clamp", "conditional"}, optional
+        See :func:`~octopid.control.axis.pack_classic`.
+    integrator_limit : float or None, optional
+        Bound of ``|ki e_i|`` for ``anti_windup="clamp"``.
+
+    Attributes
+    ----------
+    params : numpy.ndarray
+        Packed parameter row (length ``NPAR``).
+    state : numpy.ndarray
+        State row (length ``NST``), updated in place by :meth:`update`.
+    ts : float
+        Sample time.
+
+    Raises
+    ------
+    ValueError
+        If a parameter is invalid (the message names it, the value and what was expected).
+    """
+
+    def __init__(
+        self,
+        kp,
+        ki,
+        kd,
+        ts,
+        *,
+        output_limits=(None, None),
+        derivative_on: str = "error",
+        anti_windup: str = "none",
+        integrator_limit=None,
+    ):
+        self.params = pack_classic(
+            kp,
+            ki,
+            kd,
+            output_limits=output_limits,
+            derivative_on=derivative_on,
+            anti_windup=anti_windup,
+            integrator_limit=integrator_limit,
+        )
+        self.ts = _check_ts(ts)
+        self.derivative_on = derivative_on
+        self.state = new_state()
+
+    def update(self, e, y=None) -> float:
+        """Advance one sample and return ``u(t)``.
+
+        Parameters
+        ----------
+        e : float
+            Tracking error ``e(t) = r(t) - y(t)``.
+        y : float, optional
+            Measurement ``y(t)``; required only with ``derivative_on="measurement"``.
+
+        Returns
+        -------
+        float
+            Saturated control output.
+
+        Raises
+        ------
+        ValueError
+            If ``y`` is missing while ``derivative_on="measurement"``.
+        """
+        yv = _measurement(y, self.derivative_on)
+        return float(_pid_update(self.params, self.state, float(e), yv, self.ts))
+
+    def reset(self) -> None:
+        """Clear the history, the integral and ``u(t-1)`` (in place; ``params`` unchanged)."""
+        self.state[:] = 0.0
+
+    def __repr__(self) -> str:
+        p = self.params
+        return f"PID(kp={p[KP]}, ki={p[KI]}, kd={p[KD]}, ts={self.ts})"

@@ -1,0 +1,439 @@
+"""Tracking-performance metrics of a closed-loop run.
+
+:func:`compute_metrics` reduces a :class:`~octopid.result.Result` to a JSON-serialisable
+dictionary (plain ``float``/``int``/``str``/``list``/``dict``; NaN and infinities become
+``None``) and :func:`summary_rows` turns that dictionary into ``(label, value)`` pairs for
+a terminal table.
+
+Conventions
+-----------
+* Errors are ``reference - measured`` as returned by :meth:`Result.errors` (psi wrapped to
+  +-pi); position errors in m, angle errors in rad.
+* Every metric over "the run" uses the samples with ``t >= t_skip``.  Integrals use the
+  trapezoid rule over ``result.t`` (:func:`numpy.trapezoid`) and ITAE weights by the
+  absolute time ``t`` (not ``t - t_skip``).
+* Root-mean-square values are sample means, ``sqrt(mean(e**2))`` (the log is uniformly
+  sampled).
+* Samples whose value is not finite (NaN or inf, e.g. the last logged row of a diverged
+  run) are left out of that quantity; the number left out is reported as ``n_nonfinite``.
+  A quantity with no finite sample left is ``None``.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+
+import numpy as np
+
+from .result import AXES, SAT_BITS, Result
+
+__all__ = [
+    "ANGLE_AXES",
+    "DEFAULT_SETTLE_BAND",
+    "N_RULES",
+    "compute_metrics",
+    "summary_rows",
+]
+
+#: axes whose error and signal are angles (rad)
+ANGLE_AXES = ("phi", "theta", "psi")
+#: number of Expert rule codes logged in ``Result.rule`` (0: none / classic PID, 1..5)
+N_RULES = 6
+#: default settling bands: 0.05 m for positions, 1 deg (in rad) for angles
+DEFAULT_SETTLE_BAND = {
+    "x": 0.05,
+    "y": 0.05,
+    "z": 0.05,
+    "phi": math.radians(1.0),
+    "theta": math.radians(1.0),
+    "psi": math.radians(1.0),
+}
+_AFTER_S = 10.0  # start of the window of ``rms_3d_after_10s``
+_RAD2DEG = 180.0 / math.pi
+
+
+# --------------------------------------------------------------------------------------
+# helpers
+# --------------------------------------------------------------------------------------
+def _f(value) -> float | None:
+    """A plain float, or ``None`` for missing / NaN / infinite values."""
+    if value is None:
+        return None
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _jsonable(obj):
+    """Recursively convert numpy scalars/arrays to plain Python; non-finite floats -> None."""
+    if isinstance(obj, Mapping):
+        return {str(k): _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return [_jsonable(v) for v in obj.tolist()]
+    if isinstance(obj, (bool, np.bool_)):
+        return bool(obj)
+    if isinstance(obj, (int, np.integer)):
+        return int(obj)
+    if isinstance(obj, (float, np.floating)):
+        return _f(obj)
+    return obj
+
+
+def _resolve_bands(settle_band) -> dict[str, float]:
+    bands = dict(DEFAULT_SETTLE_BAND)
+    if settle_band is None:
+        return bands
+    if isinstance(settle_band, Mapping):
+        unknown = set(settle_band) - set(AXES)
+        if unknown:
+            raise ValueError(
+                f"compute_metrics: settle_band has unknown axes {sorted(unknown)}; "
+                f"expected keys among {list(AXES)}"
+            )
+        items = settle_band.items()
+    else:
+        items = ((a, settle_band) for a in AXES)
+    for axis, band in items:
+        band = float(band)
+        if not (math.isfinite(band) and band > 0.0):
+            raise ValueError(
+                f"compute_metrics: settle_band[{axis!r}] = {band!r}; expected a finite value > 0"
+            )
+        bands[axis] = band
+    return bands
+
+
+def _settling_time(t: np.ndarray, abs_e: np.ndarray, band: float) -> float | None:
+    """First time after which ``abs_e <= band`` holds up to the last sample, else None."""
+    if t.size == 0:
+        return None
+    outside = ~(abs_e <= band)  # NaN counts as outside
+    if not outside.any():
+        return float(t[0])
+    last_out = outside.size - 1 - int(np.argmax(outside[::-1]))
+    if last_out == outside.size - 1:
+        return None
+    return float(t[last_out + 1])
+
+
+def _extreme(t: np.ndarray, y: np.ndarray, kind: str) -> tuple[float | None, float | None]:
+    """(value, time) of the min or max of the finite samples of ``y``."""
+    ok = np.isfinite(y)
+    if not ok.any():
+        return None, None
+    yy, tt = y[ok], t[ok]
+    i = int(np.argmin(yy) if kind == "min" else np.argmax(yy))
+    return float(yy[i]), float(tt[i])
+
+
+def _axis_metrics(t: np.ndarray, e: np.ndarray, band: float, diverged: bool) -> dict:
+    ok = np.isfinite(e)
+    n_bad = int(e.size - np.count_nonzero(ok))
+    out: dict = {"n_nonfinite": n_bad, "settle_band": band}
+    tt, ee = t[ok], e[ok]
+    if ee.size == 0:
+        out.update(
+            rmse=None,
+            iae=None,
+            ise=None,
+            itae=None,
+            max_abs_error=None,
+            max_abs_error_time=None,
+            settling_time=None,
+        )
+        return out
+    a = np.abs(ee)
+    i = int(np.argmax(a))
+    out.update(
+        rmse=float(np.sqrt(np.mean(ee * ee))),
+        iae=float(np.trapezoid(a, tt)),
+        ise=float(np.trapezoid(ee * ee, tt)),
+        itae=float(np.trapezoid(tt * a, tt)),
+        max_abs_error=float(a[i]),
+        max_abs_error_time=float(tt[i]),
+        # a diverged run did not settle, whatever its last samples look like
+        settling_time=None if diverged else _settling_time(t, np.abs(e), band),
+    )
+    return out
+
+
+def _peaks(t: np.ndarray, y: np.ndarray) -> dict:
+    vmin, tmin = _extreme(t, y, "min")
+    vmax, tmax = _extreme(t, y, "max")
+    return {
+        "min_rad": vmin,
+        "min_deg": None if vmin is None else vmin * _RAD2DEG,
+        "min_time": tmin,
+        "max_rad": vmax,
+        "max_deg": None if vmax is None else vmax * _RAD2DEG,
+        "max_time": tmax,
+    }
+
+
+def _norm_stats(t: np.ndarray, norm: np.ndarray) -> tuple[float | None, float | None, float | None]:
+    ok = np.isfinite(norm)
+    if not ok.any():
+        return None, None, None
+    nn, tt = norm[ok], t[ok]
+    i = int(np.argmax(nn))
+    return float(np.sqrt(np.mean(nn * nn))), float(nn[i]), float(tt[i])
+
+
+def _weight_N(meta: Mapping) -> float | None:
+    if meta.get("weight_N") is not None:
+        return _f(meta["weight_N"])
+    m, g = meta.get("mass_kg"), meta.get("gravity_m_s2")
+    if m is not None and g is not None:
+        return _f(float(m) * float(g))
+    return None
+
+
+# --------------------------------------------------------------------------------------
+# public API
+# --------------------------------------------------------------------------------------
+def compute_metrics(result: Result, *, t_skip: float = 0.0, settle_band=None) -> dict:
+    """Tracking, thrust, rule, saturation and effort metrics of a run.
+
+    Parameters
+    ----------
+    result : Result
+        The logged run (may be a truncated, diverged run).
+    t_skip : float, optional
+        Only samples with ``t >= t_skip`` (s) enter the metrics (default 0: the whole run),
+        e.g. to leave out the take-off transient.
+    settle_band : float or mapping of str to float, optional
+        Settling band(s) on ``|e|``: a mapping ``axis -> band`` overrides the defaults of
+        the axes it names; a single number applies to every axis (in that axis's unit, m or
+        rad).  Default: 0.05 m for x, y, z and 1 deg (in rad) for phi, theta, psi.
+
+    Returns
+    -------
+    dict
+        JSON-serialisable.  Keys:
+
+        ``status``, ``reason``, ``n_steps``, ``t_start``, ``t_end``, ``duration`` (s),
+        ``t_skip``, ``n_window`` (samples with ``t >= t_skip``), ``divergence_time``
+        (``t_end`` if diverged, else ``None``);
+
+        ``axes``: ``{axis: {...}}`` for ``x, y, z, phi, theta, psi`` with ``rmse``,
+        ``iae`` (integral of ``|e| dt``), ``ise`` (integral of ``e**2 dt``), ``itae``
+        (integral of ``t |e| dt``), ``max_abs_error``, ``max_abs_error_time``,
+        ``settling_time`` (first time after which ``|e| <= band`` until the end; ``None``
+        if it never settles or the run diverged), ``settle_band``, ``n_nonfinite``; the
+        angles also have ``rmse_deg``, ``max_abs_error_deg`` and ``peaks`` -- the signal's
+        own ``min_rad``, ``min_deg``, ``min_time``, ``max_rad``, ``max_deg``, ``max_time``;
+
+        ``rms_3d``, ``max_3d``, ``max_3d_time``: the norm of the position error over the
+        window; ``rms_3d_after_10s``: the same RMS over ``t >= max(10, t_skip)``, ``None``
+        when the run ends before 10 s;
+
+        ``thrust``: ``min``, ``min_time``, ``max``, ``max_time``, ``initial``, ``final`` of
+        ``thrust_sat`` over the window (N), ``produced_min``, ``produced_max`` of the
+        thrust the rotors produce, ``hover`` (m g from ``meta["weight_N"]``, or
+        ``meta["mass_kg"] * meta["gravity_m_s2"]``) and ``available`` (from
+        ``meta["thrust_max_N"]``), ``None`` when the meta lacks them;
+
+        ``rules``: ``{axis: [f0, ..., f5]}``, the fraction of window steps at which each
+        rule 0..5 set that axis's output (codes outside 0..5 are counted in
+        ``rules_other``);
+
+        ``saturation``: ``{name: fraction}`` of window steps with each ``SAT_BITS`` flag set,
+        plus ``any``;
+
+        ``control_effort``: integral over the window of ``sum_k (w_k - w_hover)**2 dt`` in
+        rad^2/s, with ``w_hover = meta["hover_speed_rad_s"]`` (``None`` without it).
+    """
+    t_all = np.asarray(result.t, dtype=float)
+    t_skip = float(t_skip)
+    if not math.isfinite(t_skip):
+        raise ValueError(f"compute_metrics: t_skip = {t_skip!r}; expected a finite number")
+    bands = _resolve_bands(settle_band)
+    diverged = result.status != "ok"
+    meta = result.meta or {}
+
+    w = t_all >= t_skip
+    t = t_all[w]
+    n_all = int(t_all.size)
+
+    out: dict = {
+        "status": str(result.status),
+        "reason": str(result.reason),
+        "n_steps": n_all,
+        "t_start": _f(t_all[0]) if n_all else None,
+        "t_end": _f(t_all[-1]) if n_all else None,
+        "duration": _f(t_all[-1] - t_all[0]) if n_all else 0.0,
+        "t_skip": t_skip,
+        "n_window": int(t.size),
+        "divergence_time": _f(t_all[-1]) if (diverged and n_all) else None,
+    }
+
+    # per-axis tracking errors ------------------------------------------------------------
+    errors = result.errors()
+    att = np.asarray(result.attitude, dtype=float)[w]
+    axes: dict = {}
+    for axis in AXES:
+        e = np.asarray(errors[axis], dtype=float)[w]
+        m = _axis_metrics(t, e, bands[axis], diverged)
+        if axis in ANGLE_AXES:
+            m["rmse_deg"] = None if m["rmse"] is None else m["rmse"] * _RAD2DEG
+            m["max_abs_error_deg"] = (
+                None if m["max_abs_error"] is None else m["max_abs_error"] * _RAD2DEG
+            )
+            m["peaks"] = _peaks(t, att[:, ANGLE_AXES.index(axis)])
+        axes[axis] = m
+    out["axes"] = axes
+
+    # 3D position error -------------------------------------------------------------------
+    e_pos = np.asarray(result.position_ref, dtype=float) - np.asarray(result.position, dtype=float)
+    norm_all = np.sqrt(np.sum(e_pos * e_pos, axis=1))
+    rms3, max3, tmax3 = _norm_stats(t, norm_all[w])
+    out["rms_3d"], out["max_3d"], out["max_3d_time"] = rms3, max3, tmax3
+    if n_all and t_all[-1] >= _AFTER_S:
+        w10 = t_all >= max(_AFTER_S, t_skip)
+        out["rms_3d_after_10s"] = _norm_stats(t_all[w10], norm_all[w10])[0]
+    else:
+        out["rms_3d_after_10s"] = None
+
+    # thrust ------------------------------------------------------------------------------
+    f_sat = np.asarray(result.thrust_sat, dtype=float)[w]
+    f_prod = np.asarray(result.thrust, dtype=float)[w]
+    fmin, tfmin = _extreme(t, f_sat, "min")
+    fmax, tfmax = _extreme(t, f_sat, "max")
+    finite_f = f_sat[np.isfinite(f_sat)]
+    out["thrust"] = {
+        "min": fmin,
+        "min_time": tfmin,
+        "max": fmax,
+        "max_time": tfmax,
+        "initial": _f(finite_f[0]) if finite_f.size else None,
+        "final": _f(finite_f[-1]) if finite_f.size else None,
+        "produced_min": _extreme(t, f_prod, "min")[0],
+        "produced_max": _extreme(t, f_prod, "max")[0],
+        "hover": _weight_N(meta),
+        "available": _f(meta.get("thrust_max_N")),
+    }
+
+    # expert rules ------------------------------------------------------------------------
+    rule = np.asarray(result.rule)[w]
+    n_w = max(int(t.size), 1)
+    rules, other = {}, {}
+    for j, axis in enumerate(AXES):
+        r = rule[:, j].astype(np.int64) if rule.size else np.zeros(0, np.int64)
+        valid = (r >= 0) & (r < N_RULES)
+        counts = np.bincount(r[valid], minlength=N_RULES)
+        rules[axis] = (counts / n_w).tolist() if t.size else [None] * N_RULES
+        other[axis] = float(np.count_nonzero(~valid)) / n_w if t.size else None
+    out["rules"] = rules
+    out["rules_other"] = other
+
+    # saturation --------------------------------------------------------------------------
+    sat = np.asarray(result.sat).astype(np.int64)[w]
+    shares = {}
+    for name, bit in SAT_BITS.items():
+        shares[name] = float(np.count_nonzero(sat & bit)) / n_w if t.size else None
+    shares["any"] = float(np.count_nonzero(sat)) / n_w if t.size else None
+    out["saturation"] = shares
+
+    # control effort ----------------------------------------------------------------------
+    w_hover = _f(meta.get("hover_speed_rad_s"))
+    if w_hover is None or t.size == 0:
+        out["control_effort"] = None
+    else:
+        dw = np.asarray(result.rotor_speed, dtype=float)[w] - w_hover
+        integrand = np.sum(dw * dw, axis=1)
+        ok = np.isfinite(integrand)
+        out["control_effort"] = float(np.trapezoid(integrand[ok], t[ok])) if ok.any() else None
+    out["hover_speed_rad_s"] = w_hover
+
+    return _jsonable(out)
+
+
+def _fmt(value, fmt: str, unit: str = "", scale: float = 1.0) -> str:
+    if value is None:
+        return "n/a"
+    text = format(value * scale, fmt)
+    return f"{text} {unit}" if unit else text
+
+
+def summary_rows(metrics: Mapping) -> list[tuple[str, str]]:
+    """Human-readable ``(label, value)`` rows of a :func:`compute_metrics` dictionary.
+
+    Parameters
+    ----------
+    metrics : mapping
+        As returned by :func:`compute_metrics`.
+
+    Returns
+    -------
+    list of tuple of (str, str)
+        Labels and values with units, angles in degrees; missing values read ``"n/a"``.
+    """
+    rows: list[tuple[str, str]] = []
+    status = metrics.get("status", "?")
+    reason = metrics.get("reason") or ""
+    rows.append(("status", f"{status} ({reason})" if reason else str(status)))
+    rows.append(("duration", _fmt(metrics.get("duration"), ".3f", "s")))
+    rows.append(("steps", str(metrics.get("n_steps", "n/a"))))
+    if metrics.get("t_skip"):
+        rows.append(("metrics from", _fmt(metrics["t_skip"], ".3f", "s")))
+    if metrics.get("divergence_time") is not None:
+        rows.append(("diverged at", _fmt(metrics["divergence_time"], ".3f", "s")))
+
+    rows.append(("3D position error RMS", _fmt(metrics.get("rms_3d"), ".4f", "m")))
+    max3 = _fmt(metrics.get("max_3d"), ".4f", "m")
+    if metrics.get("max_3d_time") is not None:
+        max3 += f" @ {metrics['max_3d_time']:.3f} s"
+    rows.append(("3D position error max", max3))
+    rows.append(("3D position error RMS (t >= 10 s)", _fmt(metrics.get("rms_3d_after_10s"),
+                                                          ".4f", "m")))
+
+    for axis, m in (metrics.get("axes") or {}).items():
+        if axis in ANGLE_AXES:
+            unit, scale, fmt, ifmt = "deg", _RAD2DEG, ".3f", ".4g"
+        else:
+            unit, scale, fmt, ifmt = "m", 1.0, ".4f", ".4g"
+        rows.append((f"{axis} RMSE", _fmt(m.get("rmse"), fmt, unit, scale)))
+        peak = _fmt(m.get("max_abs_error"), fmt, unit, scale)
+        if m.get("max_abs_error_time") is not None:
+            peak += f" @ {m['max_abs_error_time']:.3f} s"
+        rows.append((f"{axis} max |e|", peak))
+        rows.append((f"{axis} IAE", _fmt(m.get("iae"), ifmt, f"{unit} s", scale)))
+        rows.append((f"{axis} ISE", _fmt(m.get("ise"), ifmt, f"{unit}^2 s", scale * scale)))
+        rows.append((f"{axis} ITAE", _fmt(m.get("itae"), ifmt, f"{unit} s^2", scale)))
+        band = _fmt(m.get("settle_band"), ".3g", unit, scale)
+        rows.append((f"{axis} settling time (±{band})", _fmt(m.get("settling_time"), ".3f", "s")))
+        pk = m.get("peaks")
+        if pk:
+            for kind in ("min", "max"):
+                v = _fmt(pk.get(f"{kind}_deg"), ".3f", "deg")
+                if pk.get(f"{kind}_time") is not None:
+                    v += f" @ {pk[f'{kind}_time']:.3f} s"
+                rows.append((f"{axis} {kind}", v))
+
+    th = metrics.get("thrust") or {}
+    if th:
+        rows.append(("thrust initial", _fmt(th.get("initial"), ".2f", "N")))
+        tmax = _fmt(th.get("max"), ".2f", "N")
+        if th.get("max_time") is not None:
+            tmax += f" @ {th['max_time']:.3f} s"
+        rows.append(("thrust max", tmax))
+        rows.append(("thrust min", _fmt(th.get("min"), ".2f", "N")))
+        rows.append(("thrust final", _fmt(th.get("final"), ".2f", "N")))
+        if th.get("hover") is not None:
+            rows.append(("hover thrust m g", _fmt(th["hover"], ".2f", "N")))
+        if th.get("available") is not None:
+            rows.append(("thrust limit", _fmt(th["available"], ".2f", "N")))
+
+    for axis, frac in (metrics.get("rules") or {}).items():
+        if frac and all(f is not None for f in frac):
+            text = "  ".join(f"R{k}:{100 * f:.1f}%" for k, f in enumerate(frac) if f > 0)
+            rows.append((f"rules {axis}", text or "none"))
+
+    for name, frac in (metrics.get("saturation") or {}).items():
+        rows.append((f"saturation {name}", _fmt(frac, ".2f", "%", 100.0)))
+
+    rows.append(("control effort ∫Σ(ω-ω_h)² dt", _fmt(metrics.get("control_effort"), ".4g",
+                                                     "rad²/s")))
+    return rows
