@@ -77,7 +77,7 @@ def _pid_parts(par, st, e, y, ts):
         ki = par[KI]
         if ki > 0.0:
             lim = par[ILIM] / ki
-            pass
+            ei_new = _clip(ei_new, -lim, lim)
     return pd, de, ei_old, ei_new
 
 
