@@ -13,7 +13,6 @@ import math
 import re
 import tomllib
 from dataclasses import dataclass
-from functools import cached_property
 from importlib import resources
 from pathlib import Path
 from typing import Annotated, Any, Literal
@@ -31,7 +30,7 @@ from pydantic import (
 )
 
 from .airframe import RPM_TO_RAD_S, Airframe, layout, layout_names
-from .allocation import MODES, pack_allocator
+from .allocation import MODES, mixer_matrix, pack_allocator
 from .control.axis import new_state, pack_classic, pack_expert
 from .control.cascade import pack_limits
 from .trajectory import (
@@ -82,7 +81,10 @@ def _number(v: Any) -> Any:
         m = _PI_RE.match(v)
         if not m:
             raise ValueError("expected a number or an expression like 'pi/10' or '-2*pi/3'")
-        val = math.pi * float(m["num"] or 1.0) / float(m["den"] or 1.0)
+        den = float(m["den"] or 1.0)
+        if den == 0.0:
+            raise ValueError("expected a non-zero divisor in the pi expression")
+        val = math.pi * float(m["num"] or 1.0) / den
         return -val if m["sign"] == "-" else val
     return v
 
@@ -157,8 +159,25 @@ class AirframeSpec(_Model):
 
     @model_validator(mode="after")
     def _build(self):
+        # table-level messages start with the field name: the formatter prefixes the table
+        if self.speed_min_rpm >= self.speed_max_rpm:
+            raise ValueError(f"speed_min_rpm = {self.speed_min_rpm}: expected less than "
+                             f"speed_max_rpm = {self.speed_max_rpm}")
         pos, spins = layout(self.layout)
-        self._airframe = Airframe(
+        try:
+            self._airframe = self._make_airframe(pos, spins)
+        except ValueError as exc:
+            raise ValueError(str(exc).removeprefix("airframe.")) from None
+        n = self._airframe.n_rotors
+        bad = [k for k in self.failed_rotors if k > n]
+        if bad:
+            raise ValueError(f"failed_rotors = {self.failed_rotors}: expected 1-based indices 1..{n}")
+        self._alloc_failed = tuple(k - 1 for k in self.failed_rotors)
+        mixer_matrix(self._airframe.effectiveness, self._alloc_failed)  # rank check
+        return self
+
+    def _make_airframe(self, pos, spins):
+        return Airframe(
             name=self.layout,
             mass_kg=self.mass_kg,
             gravity_m_s2=self.gravity_m_s2,
@@ -173,12 +192,6 @@ class AirframeSpec(_Model):
             motor_time_constant_s=self.motor_time_constant_s,
             layout_name=self.layout,
         )
-        n = self._airframe.n_rotors
-        bad = [k for k in self.failed_rotors if k > n]
-        if bad:
-            raise ValueError(f"failed_rotors: got {bad}; expected 1-based indices 1..{n}")
-        self._alloc_failed = tuple(k - 1 for k in self.failed_rotors)
-        return self
 
     @property
     def airframe(self) -> Airframe:
@@ -270,6 +283,10 @@ class GainsSpec(_Model):
     theta: Gains
     psi: Gains
 
+    def pack(self) -> np.ndarray:
+        """(6, NPAR) controller rows in the kernel's axis order x, y, z, phi, theta, psi."""
+        return np.vstack([getattr(self, a).pack() for a in AXES])
+
 
 class TimingSpec(_Model):
     ts_s: Pos = 0.001
@@ -280,11 +297,11 @@ class TimingSpec(_Model):
     def _steps(self):
         n = self.duration_s / self.ts_s
         if n > 5e8:
-            raise ValueError(f"duration_s / ts_s = {n:.3g} control steps; expected at most 5e8")
-        if abs(n - round(n)) > 1e-6 * max(n, 1.0):
-            raise ValueError(
-                f"duration_s = {self.duration_s} is not a whole number of ts_s = {self.ts_s}"
-            )
+            raise ValueError(f"duration_s = {self.duration_s}: {n:.3g} control steps of ts_s = "
+                             f"{self.ts_s}; expected at most 5e8")
+        if abs(n - round(n)) > 1e-6:
+            raise ValueError(f"duration_s = {self.duration_s}: expected a whole number of "
+                             f"control periods ts_s = {self.ts_s}")
         return self
 
     @property
@@ -414,13 +431,9 @@ class Scenario(_Model):
     safety: SafetySpec = SafetySpec()
 
     def compile(self) -> CompiledScenario:
-        """The arrays the kernel runs on (cached; the scenario is treated as immutable)."""
-        return self._compiled
-
-    @cached_property
-    def _compiled(self) -> CompiledScenario:
+        """The plain arrays the kernel runs on (computed afresh; a few milliseconds)."""
         af = self.airframe.airframe
-        par = np.vstack([getattr(self.gains, a).pack() for a in AXES])
+        par = self.gains.pack()
         st = np.vstack([new_state() for _ in AXES])
         lim = self.limits
         limits = pack_limits(
@@ -499,6 +512,7 @@ class CompiledScenario:
 # Loading, presets, overrides, error messages
 # --------------------------------------------------------------------------------------------
 
+_FIELD_MSG = re.compile(r"^[A-Za-z_]\w*( = |: )")
 _TAGS = {"classic", "expert", "helix", "hover", "step", "waypoints", "figure-eight"}
 
 
@@ -519,6 +533,9 @@ def _format_errors(err: ValidationError, source: str) -> ScenarioError:
             lines.append(f"{key}: {msg}")
         elif kind == "union_tag_not_found":
             lines.append(f"{key}: missing the '{e['ctx']['discriminator'].strip(chr(39))}' key")
+        elif isinstance(e["input"], dict) and _FIELD_MSG.match(msg):
+            # a table-level check: its message starts with the field it is about
+            lines.append(f"{key}.{msg}" if loc else msg)
         else:
             lines.append(f"{key} = {e['input']!r}: {msg}")
     # de-duplicate (a union may report the same key twice)

@@ -1,0 +1,278 @@
+"""Gain tuning: differential evolution over a multi-scenario tracking objective.
+
+``tune(space, seed, ...)`` searches the gains of the navigation (x = y), altitude (z) and
+attitude (phi = theta) loops, keeping the paper's airframe, actuator limits and rule
+structure (Expert PID on x, y, z, phi, theta; the paper's classic PID on psi).  Parameters
+are searched on a log10 scale.
+
+Spaces
+------
+``expert`` (18 parameters): per loop group kp, ki, kd, eps (rule-5 band), k1 (rules 2/4
+gains k1..k4 keep the paper's ratios 50:10:30:8) and C1 (rule-1 gains C1..C4 keep the
+ratios 120:100:80:60); k5 = 1 so that kp, ki, kd are the gains near equilibrium; M1, M2 as
+in Tables 2-3.
+``classic`` (9 parameters): kp, ki, kd per loop group, every loop a classic PID.
+
+Objective (lower is better), summed over the training scenarios (``TRAINING``):
+
+    J_s = ITAE_3d / (T^2 / 2)            time-weighted mean 3D position error, m
+        + 0.2 * rotor saturation share  (time with a rotor at a limit)
+        + 0.05 * chatter                (RMS rotor speed change per step / hover speed x 100)
+    diverged: J_s = 10 + 10 * (1 - t_div / T)
+
+ITAE weights late errors, so a controller is judged on how well it tracks after the
+transient, not only on the transient; the saturation and chatter terms keep the rotors
+inside their limits and stop the optimiser from buying accuracy with bang-bang rotor
+commands.  More than one scenario keeps the gains from being fitted to one run.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import numpy as np
+
+__all__ = ["SPACES", "TRAINING", "Space", "TuneResult", "objective", "tune", "to_toml"]
+
+
+@dataclass(frozen=True)
+class Param:
+    name: str
+    lo: float  # log10 bounds
+    hi: float
+
+
+@dataclass(frozen=True)
+class Space:
+    name: str
+    params: tuple[Param, ...]
+    expert: bool
+
+    @property
+    def bounds(self):
+        return [(p.lo, p.hi) for p in self.params]
+
+    def gains(self, x) -> dict:
+        """The gains tables (``gains.<axis>``) for a log10 parameter vector ``x``."""
+        v = {p.name: 10.0 ** float(xi) for p, xi in zip(self.params, x, strict=True)}
+        out = {}
+        for group, axes, m1, m2 in (("nav", ("x", "y"), 1.0, 0.4),
+                                    ("alt", ("z",), 10.0, 1.0),
+                                    ("att", ("phi", "theta"), math.pi / 18, math.pi / 180)):
+            g = {"kp": v[f"{group}.kp"], "ki": v[f"{group}.ki"], "kd": v[f"{group}.kd"]}
+            if self.expert:
+                k1 = v[f"{group}.k1"]
+                c1 = v[f"{group}.C1"]
+                g = {"type": "expert", **g, "M1": m1, "M2": m2,
+                     "C": [c1, c1 * 100 / 120, c1 * 80 / 120, c1 * 60 / 120],
+                     "k": [k1, k1 * 10 / 50, k1 * 30 / 50, k1 * 8 / 50, 1.0],
+                     "eps": v[f"{group}.eps"]}
+            else:
+                g = {"type": "classic", **g}
+            for a in axes:
+                out[a] = dict(g)
+        return out
+
+
+def _group(prefix, kp, ki, kd, eps=None):
+    ps = [Param(f"{prefix}.kp", *kp), Param(f"{prefix}.ki", *ki), Param(f"{prefix}.kd", *kd)]
+    if eps is not None:
+        ps += [Param(f"{prefix}.eps", *eps), Param(f"{prefix}.k1", -5.0, 0.0),
+               Param(f"{prefix}.C1", -1.0, 1.0)]
+    return ps
+
+
+_NAV = dict(kp=(-2.0, 1.0), ki=(-3.0, 0.5), kd=(-2.0, 1.0))
+_ALT = dict(kp=(-1.0, 2.0), ki=(-2.0, 1.5), kd=(-1.0, 1.5))
+_ATT = dict(kp=(0.0, 2.5), ki=(-2.0, 1.5), kd=(-1.0, 1.5))
+
+SPACES = {
+    "expert": Space("expert", tuple(
+        _group("nav", **_NAV, eps=(-3.0, 0.0)) + _group("alt", **_ALT, eps=(-3.0, 0.0))
+        + _group("att", **_ATT, eps=(-4.0, -1.0))), expert=True),
+    "classic": Space("classic", tuple(_group("nav", **_NAV) + _group("alt", **_ALT)
+                                      + _group("att", **_ATT)), expert=False),
+}
+
+#: training scenarios: (label, overrides on the base preset)
+TRAINING = (
+    ("helix r3", {"trajectory.radius": 3.0, "trajectory.frequency_hz": 0.02,
+                  "trajectory.climb_rate_m_s": 0.1, "timing.duration_s": 40.0}),
+    ("helix r2 fast", {"trajectory.radius": 2.0, "trajectory.frequency_hz": 0.05,
+                       "trajectory.climb_rate_m_s": 0.2, "initial.position_m": [0.0, 2.0, 0.0],
+                       "timing.duration_s": 20.0}),
+    ("step 1 m", {"trajectory": {"kind": "step", "start_m": [0.0, 0.0, 0.0],
+                                 "target_m": [1.0, 1.0, 1.0], "t_step_s": 0.5},
+                  "initial.position_m": [0.0, 0.0, 0.0], "timing.duration_s": 10.0}),
+    ("hover offset", {"trajectory": {"kind": "hover", "position_m": [0.0, 0.0, 2.0]},
+                      "initial.position_m": [1.0, -1.0, 1.5], "timing.duration_s": 10.0}),
+)
+
+
+def _compiled_training(base: str, allocation: str):
+    from .scenario import load_scenario
+
+    return [(label, load_scenario(base, {**ov, "allocation.mode": allocation}).compile())
+            for label, ov in TRAINING]
+
+
+def scenario_cost(logs, rows, status, c) -> float:
+    """J_s of one run (see the module docstring)."""
+    T = c.n_steps * c.ts
+    if status != 0:
+        t_div = rows * c.ts
+        return 10.0 + 10.0 * (1.0 - t_div / T)
+    t = logs["t"]
+    e = np.linalg.norm(logs["ref"][:, :3] - logs["state"][:, :3], axis=1)
+    itae = float(np.trapezoid(t * e, t)) / (0.5 * T * T)
+    sat = float(np.mean((logs["sat"] & 1) != 0))
+    w = logs["rotor_speed"]
+    hover = c.airframe.hover_speed_rad_s
+    chatter = float(np.sqrt(np.mean(np.diff(w, axis=0) ** 2))) / hover * 100.0
+    return itae + 0.2 * sat + 0.05 * chatter
+
+
+def evaluate(gains: dict, training) -> tuple[float, list[float]]:
+    """Total objective and per-scenario costs of a ``gains`` table on compiled scenarios."""
+    from pydantic import ValidationError
+
+    from .scenario import GainsSpec
+    from .sim import run_arrays
+
+    try:
+        par = GainsSpec.model_validate(gains).pack()
+    except (ValueError, ValidationError):
+        return 1e3, [1e3] * len(training)
+    costs = []
+    for _, c in training:
+        logs, rows, status = run_arrays(c.x0, c.w0, c.plant, c.alloc, c.alloc_mode, par,
+                                        c.st, c.lim, c.traj, c.ts, c.substeps, c.n_steps,
+                                        c.max_tilt_rad, c.max_position_error_m)
+        costs.append(scenario_cost(logs, rows, status, c))
+    return float(sum(costs)), costs
+
+
+# module-level state for the worker processes (set by _init)
+_W: dict = {}
+
+
+def _init(base, space_name, allocation):
+    _W["space"] = SPACES[space_name]
+    _W["training"] = _compiled_training(base, allocation)
+    from .scenario import load_scenario
+
+    _W["psi"] = load_scenario(base).gains.psi.model_dump()
+
+
+def objective(x) -> float:
+    """Objective of a log10 parameter vector (after ``_init`` in this process)."""
+    gains = _W["space"].gains(x)
+    gains["psi"] = _W["psi"]
+    return evaluate(gains, _W["training"])[0]
+
+
+@dataclass
+class TuneResult:
+    space: str
+    base: str
+    seed: int
+    x: np.ndarray
+    cost: float
+    costs: dict
+    gains: dict
+    evaluations: int
+    wall_s: float
+    history: list = field(default_factory=list)
+
+
+def tune(space="expert", base="paper", seed=0, maxiter=25, popsize=None, workers=2,
+         allocation="clip", evaluations=None,
+         progress: Callable[[int, float], None] | None = None) -> TuneResult:
+    """Differential evolution (scipy) on the objective above.
+
+    ``popsize`` defaults to 144 / n_params individuals per parameter... so that the expert and
+    the classic space get the same number of evaluations per generation (144); ``maxiter``
+    generations follow the initial one.  ``workers`` processes evaluate in parallel.
+    Deterministic for a given seed.
+    """
+    from scipy.optimize import differential_evolution
+
+    sp = SPACES[space]
+    n = len(sp.params)
+    if popsize is None:
+        popsize = max(4, round(144 / n))
+    _init(base, space, allocation)
+    history = []
+    t0 = time.perf_counter()
+
+    def cb(intermediate_result):
+        history.append(float(intermediate_result.fun))
+        if progress is not None:
+            progress(len(history), float(intermediate_result.fun))
+
+    kw = dict(workers=workers, updating="deferred") if workers > 1 else {}
+    if workers > 1:
+        from multiprocessing import get_context
+
+        pool = get_context("fork").Pool(workers, initializer=_init,
+                                        initargs=(base, space, allocation))
+        kw["workers"] = pool.map
+    try:
+        res = differential_evolution(objective, sp.bounds, seed=seed, maxiter=maxiter,
+                                     popsize=popsize, tol=1e-8, polish=False, init="sobol",
+                                     callback=cb, **kw)
+    finally:
+        if workers > 1:
+            pool.close()
+            pool.join()
+    gains = sp.gains(res.x)
+    gains["psi"] = _W["psi"]
+    total, costs = evaluate(gains, _W["training"])
+    return TuneResult(space=space, base=base, seed=seed, x=np.asarray(res.x), cost=total,
+                      costs={lab: c for (lab, _), c in zip(_W["training"], costs, strict=True)},
+                      gains=gains, evaluations=int(res.nfev),
+                      wall_s=time.perf_counter() - t0, history=history)
+
+
+def _num(v: float) -> str:
+    return f"{v:.4g}" if abs(v) >= 1e-3 else f"{v:.4e}"
+
+
+def to_toml(result: TuneResult, name: str, description: str, command: str) -> str:
+    """A preset extending the base with the tuned gains, rounded to 4 significant digits."""
+    lines = [
+        f"# generated by: {command}",
+        f"# objective {result.cost:.5f} after {result.evaluations} evaluations "
+        f"({result.wall_s:.0f} s); per scenario: "
+        + ", ".join(f"{k} {v:.4f}" for k, v in result.costs.items()),
+        f'extends = "{result.base}"',
+        f'name = "{name}"',
+        f'description = "{description}"',
+        "assumptions = [",
+        '  "ts_s = 1 ms: the paper never gives the control sample time",',
+        '  "helix frequency 0.02 Hz and climb 0.1 m/s from t = 0: the paper prints no numbers",',
+        '  "the vehicle starts at rest on the helix start point (0, 3, 0)",',
+        f'  "gains tuned by octopid tune (space {result.space}, seed {result.seed}); '
+        'airframe, limits and rule structure of the paper",',
+        "]",
+        "",
+    ]
+    for axis in ("x", "y", "z", "phi", "theta", "psi"):
+        g = result.gains[axis]
+        lines.append(f"[gains.{axis}]")
+        for k, v in g.items():
+            if isinstance(v, str):
+                lines.append(f'{k} = "{v}"')
+            elif isinstance(v, list):
+                if all(isinstance(u, float) and math.isinf(u) for u in v):
+                    continue
+                lines.append(f"{k} = [{', '.join(_num(u) for u in v)}]")
+            elif isinstance(v, float) and math.isinf(v):
+                continue
+            else:
+                lines.append(f"{k} = {_num(float(v))}")
+        lines.append("")
+    return "\n".join(lines)
