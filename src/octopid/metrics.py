@@ -16,7 +16,8 @@ Conventions
   sampled).
 * Samples whose value is not finite (NaN or inf, e.g. the last logged row of a diverged
   run) are left out of that quantity; the number left out is reported as ``n_nonfinite``.
-  A quantity with no finite sample left is ``None``.
+  A quantity with no finite sample left is ``None``.  For the settling time a non-finite
+  sample counts as outside the band, and a diverged run has no settling time.
 """
 
 from __future__ import annotations
@@ -60,7 +61,10 @@ def _f(value) -> float | None:
     """A plain float, or ``None`` for missing / NaN / infinite values."""
     if value is None:
         return None
-    value = float(value)
+    try:
+        value = float(value)
+    except (TypeError, ValueError):
+        return None
     return value if math.isfinite(value) else None
 
 
@@ -181,6 +185,14 @@ def _norm_stats(t: np.ndarray, norm: np.ndarray) -> tuple[float | None, float | 
     return float(np.sqrt(np.mean(nn * nn))), float(nn[i]), float(tt[i])
 
 
+def _divergence_time(t: np.ndarray, meta: Mapping) -> float | None:
+    """``meta["diverged_at_s"]`` if given, else the last logged time."""
+    t_div = _f(meta.get("diverged_at_s"))
+    if t_div is None and t.size:
+        t_div = _f(t[-1])
+    return t_div
+
+
 def _weight_N(meta: Mapping) -> float | None:
     if meta.get("weight_N") is not None:
         return _f(meta["weight_N"])
@@ -215,7 +227,7 @@ def compute_metrics(result: Result, *, t_skip: float = 0.0, settle_band=None) ->
 
         ``status``, ``reason``, ``n_steps``, ``t_start``, ``t_end``, ``duration`` (s),
         ``t_skip``, ``n_window`` (samples with ``t >= t_skip``), ``divergence_time``
-        (``t_end`` if diverged, else ``None``);
+        (``meta["diverged_at_s"]``, else ``t_end``, if diverged; else ``None``);
 
         ``axes``: ``{axis: {...}}`` for ``x, y, z, phi, theta, psi`` with ``rmse``,
         ``iae`` (integral of ``|e| dt``), ``ise`` (integral of ``e**2 dt``), ``itae``
@@ -266,11 +278,12 @@ def compute_metrics(result: Result, *, t_skip: float = 0.0, settle_band=None) ->
         "duration": _f(t_all[-1] - t_all[0]) if n_all else 0.0,
         "t_skip": t_skip,
         "n_window": int(t.size),
-        "divergence_time": _f(t_all[-1]) if (diverged and n_all) else None,
+        "divergence_time": _divergence_time(t_all, meta) if diverged else None,
     }
 
     # per-axis tracking errors ------------------------------------------------------------
-    errors = result.errors()
+    with np.errstate(invalid="ignore", over="ignore"):  # inf / NaN rows of a diverged run
+        errors = result.errors()
     att = np.asarray(result.attitude, dtype=float)[w]
     axes: dict = {}
     for axis in AXES:
@@ -278,9 +291,7 @@ def compute_metrics(result: Result, *, t_skip: float = 0.0, settle_band=None) ->
         m = _axis_metrics(t, e, bands[axis], diverged)
         if axis in ANGLE_AXES:
             m["rmse_deg"] = None if m["rmse"] is None else m["rmse"] * _RAD2DEG
-            m["max_abs_error_deg"] = (
-                None if m["max_abs_error"] is None else m["max_abs_error"] * _RAD2DEG
-            )
+            m["max_abs_error_deg"] = None if m["max_abs_error"] is None else m["max_abs_error"] * _RAD2DEG
             m["peaks"] = _peaks(t, att[:, ANGLE_AXES.index(axis)])
         axes[axis] = m
     out["axes"] = axes
@@ -386,8 +397,7 @@ def summary_rows(metrics: Mapping) -> list[tuple[str, str]]:
     if metrics.get("max_3d_time") is not None:
         max3 += f" @ {metrics['max_3d_time']:.3f} s"
     rows.append(("3D position error max", max3))
-    rows.append(("3D position error RMS (t >= 10 s)", _fmt(metrics.get("rms_3d_after_10s"),
-                                                          ".4f", "m")))
+    rows.append(("3D position error RMS (t >= 10 s)", _fmt(metrics.get("rms_3d_after_10s"), ".4f", "m")))
 
     for axis, m in (metrics.get("axes") or {}).items():
         if axis in ANGLE_AXES:
@@ -434,6 +444,5 @@ def summary_rows(metrics: Mapping) -> list[tuple[str, str]]:
     for name, frac in (metrics.get("saturation") or {}).items():
         rows.append((f"saturation {name}", _fmt(frac, ".2f", "%", 100.0)))
 
-    rows.append(("control effort ∫Σ(ω-ω_h)² dt", _fmt(metrics.get("control_effort"), ".4g",
-                                                     "rad²/s")))
+    rows.append(("control effort ∫Σ(ω-ω_h)² dt", _fmt(metrics.get("control_effort"), ".4g", "rad²/s")))
     return rows

@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 import os
 import secrets
+import textwrap
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
@@ -79,8 +80,7 @@ _STYLE = {
     "grid.alpha": 0.8,
     "lines.linewidth": 1.2,
     "axes.prop_cycle": mpl.cycler(
-        color=["#0072BD", "#D95319", "#EDB120", "#7E2F8E", "#77AC30", "#4DBEEE", "#A2142F",
-               "#555555"]
+        color=["#0072BD", "#D95319", "#EDB120", "#7E2F8E", "#77AC30", "#4DBEEE", "#A2142F", "#555555"]
     ),
     "path.simplify": True,
     "agg.path.chunksize": 10000,
@@ -108,9 +108,9 @@ def minmax_decimate(t, y, max_points: int = _MAX_POINTS) -> tuple[np.ndarray, np
     Returns
     -------
     t_d, y_d : ndarray
-        The original series if it is short enough, else for each of ``max_points // 2 - 1``
-        equal bins the samples at its minimum and maximum in time order, plus the final
-        sample.  Global extrema are always kept.
+        The original series if it is short enough, else the first sample, for each of
+        ``max_points // 2 - 1`` equal bins the samples at its minimum and maximum in time
+        order, and the last sample.  Global extrema are always kept.
     """
     t = np.asarray(t, dtype=float)
     y = np.asarray(y, dtype=float)
@@ -129,9 +129,10 @@ def minmax_decimate(t, y, max_points: int = _MAX_POINTS) -> tuple[np.ndarray, np
     base = np.arange(n_bins) * b
     imin = base + np.argmin(lo.reshape(n_bins, b), axis=1)
     imax = base + np.argmax(hi.reshape(n_bins, b), axis=1)
-    idx = np.empty(2 * n_bins + 1, dtype=np.int64)
-    idx[0:-1:2] = np.minimum(imin, imax)
-    idx[1:-1:2] = np.maximum(imin, imax)
+    idx = np.empty(2 * n_bins + 2, dtype=np.int64)
+    idx[0] = 0
+    idx[1:-1:2] = np.minimum(imin, imax)
+    idx[2:-1:2] = np.maximum(imin, imax)
     idx[-1] = n - 1
     np.minimum(idx, n - 1, out=idx)  # a padded last bin can point past the end
     return t[idx], y[idx]
@@ -233,18 +234,14 @@ class _Run:
         self.n = self.t.shape[0]
         self.meta = result.meta or {}
         self.diverged = result.status != "ok"
-        self.t_div = float(self.t[-1]) if (self.diverged and self.n) else None
-        reason = str(result.reason or result.status)
-        if len(reason) > 70:
-            reason = reason[:67] + "..."
-        self.div_label = (
-            f"diverged at t = {self.t_div:.3f} s: {reason}" if self.t_div is not None else ""
-        )
+        self.t_div = _divergence_time(result, self.t) if self.diverged else None
+        self.div_label = _divergence_label(result, self.t_div)
         self.pos = np.asarray(result.position, dtype=float)
         self.pos_ref = np.asarray(result.position_ref, dtype=float)
         self.att = np.asarray(result.attitude, dtype=float)
         self.att_ref = np.asarray(result.attitude_ref, dtype=float)
-        self.err = {k: np.asarray(v, dtype=float) for k, v in result.errors().items()}
+        with np.errstate(invalid="ignore", over="ignore"):  # inf / NaN rows of a diverged run
+            self.err = {k: np.asarray(v, dtype=float) for k, v in result.errors().items()}
         self.pool = _FigurePool()
 
     def mark(self, ax, legend: bool = True):
@@ -252,7 +249,10 @@ class _Run:
         if self.t_div is None:
             return
         ax.axvline(
-            self.t_div, color=_DIV_COLOR, linewidth=1.4, zorder=5,
+            self.t_div,
+            color=_DIV_COLOR,
+            linewidth=1.4,
+            zorder=5,
             label=self.div_label if legend else "_nolegend_",
         )
 
@@ -261,6 +261,25 @@ class _Run:
         if self.n > 1 and self.t[-1] > self.t[0]:
             pad = 0.015 * (self.t[-1] - self.t[0]) if self.t_div is not None else 0.0
             ax.set_xlim(self.t[0], self.t[-1] + pad)
+
+
+def _divergence_time(result: Result, t: np.ndarray) -> float | None:
+    """``meta["diverged_at_s"]`` if given, else the last logged time (None if no rows)."""
+    t_div = _meta_float(result.meta or {}, "diverged_at_s")
+    if t_div is None and t.shape[0]:
+        t_div = float(t[-1])
+    return t_div
+
+
+def _divergence_label(result: Result, t_div: float | None) -> str:
+    """Legend text: the reason (which may already say "diverged at t = ..."), wrapped."""
+    if t_div is None:
+        return ""
+    reason = " ".join(str(result.reason or result.status).split())
+    if not reason.lower().startswith("diverged"):
+        reason = f"diverged at t = {t_div:.3f} s: {reason}"
+    reason = textwrap.shorten(reason, 200, placeholder=" ...")
+    return "\n".join(textwrap.wrap(reason, 72))
 
 
 def _meta_float(meta: Mapping, key: str) -> float | None:
@@ -309,9 +328,9 @@ def _fig_trajectory(d: _Run) -> Figure:
     ax.set_xlabel("x (m)")
     ax.set_ylabel("y (m)")
     ax.set_zlabel("z (m)")
-    ax.set_title("Fig. 3 — Trajectory tracking of the octocopter")
-    ax.legend(loc="upper left")
-    fig.subplots_adjust(left=0.0, right=0.95, bottom=0.04, top=0.93)
+    fig.suptitle("Fig. 3 — Trajectory tracking of the octocopter", fontsize=10, y=0.97)
+    ax.legend(loc="upper left", bbox_to_anchor=(0.0, 1.0))
+    fig.subplots_adjust(left=0.0, right=0.95, bottom=0.04, top=0.92)
     return fig
 
 
@@ -321,7 +340,7 @@ def _fig_angle(d: _Run, k: int, title: str, sym: str) -> Figure:
     _line(ax, d.t, d.att_ref[:, k] * _RAD2DEG, label=f"{sym}_d (reference)", **_REF_STYLE)
     d.mark(ax)
     d.tlim(ax)
-    _finish_single(fig, ax, title, "time (s)", f"{sym} (deg)", loc="upper right")
+    _finish_single(fig, ax, title, "time (s)", f"{sym} (deg)")
     return fig
 
 
@@ -331,8 +350,7 @@ def _fig_pos(d: _Run, k: int, title: str, name: str) -> Figure:
     _line(ax, d.t, d.pos_ref[:, k], label=f"{name}_d (reference)", **_REF_STYLE)
     d.mark(ax)
     d.tlim(ax)
-    _finish_single(fig, ax, title, "time (s)", f"{name} (m)",
-                   loc="upper left" if k == 2 else "upper right")
+    _finish_single(fig, ax, title, "time (s)", f"{name} (m)")
     return fig
 
 
@@ -342,16 +360,13 @@ def _fig_thrust(d: _Run) -> Figure:
     _line(ax, d.t, d.r.thrust, color="C1", linewidth=0.9, label="produced by the rotors")
     hover = _hover_N(d.meta)
     if hover is not None:
-        ax.axhline(hover, color="k", linestyle=":", linewidth=1.0,
-                   label=f"hover thrust m g = {hover:.1f} N")
+        ax.axhline(hover, color="k", linestyle=":", linewidth=1.0, label=f"hover thrust m g = {hover:.1f} N")
     fmax = _meta_float(d.meta, "thrust_max_N")
     if fmax is not None:
-        ax.axhline(fmax, color="C3", linestyle=":", linewidth=1.0,
-                   label=f"F_T,max = {fmax:.1f} N")
+        ax.axhline(fmax, color="C3", linestyle=":", linewidth=1.0, label=f"F_T,max = {fmax:.1f} N")
     d.mark(ax)
     d.tlim(ax)
-    _finish_single(fig, ax, "Fig. 10 — Total thrust", "time (s)", "thrust (N)",
-                   loc="upper right")
+    _finish_single(fig, ax, "Fig. 10 — Total thrust", "time (s)", "thrust (N)")
     return fig
 
 
@@ -363,7 +378,7 @@ def _fig_moments(d: _Run) -> Figure:
         _line(ax, d.t, m[:, k], color=f"C{k}", label=f"{sym} ({what}, saturated)")
         d.mark(ax, legend=(k == 0))
         ax.set_ylabel(f"{sym} (N m)")
-        ax.legend(loc="upper right")
+        ax.legend(loc="best")
     d.tlim(axs[0])
     axs[-1].set_xlabel("time (s)")
     fig.suptitle("Fig. 11 — Control moments", fontsize=10)
@@ -435,9 +450,7 @@ def _fig_rules(d: _Run) -> Figure:
         polys, colors = [], []
         for j in range(n_ax):
             y0 = (n_ax - 1 - j) - height / 2
-            cum = np.concatenate(
-                [np.zeros((shares.shape[0], 1)), np.cumsum(shares[:, :, j], axis=1)], axis=1
-            )
+            cum = np.concatenate([np.zeros((shares.shape[0], 1)), np.cumsum(shares[:, :, j], axis=1)], axis=1)
             for k in range(6):
                 if not np.any(shares[:, k, j] > 0):
                     continue
@@ -454,16 +467,14 @@ def _fig_rules(d: _Run) -> Figure:
     d.tlim(ax)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("controller axis")
-    handles = [
-        Patch(facecolor=c, label=lab) for c, lab in zip(_RULE_COLORS, _RULE_LABELS, strict=True)
-    ]
+    handles = [Patch(facecolor=c, label=lab) for c, lab in zip(_RULE_COLORS, _RULE_LABELS, strict=True)]
     if d.t_div is not None:
         handles.append(Line2D([], [], color=_DIV_COLOR, label=d.div_label))
-    fig.legend(handles=handles, loc="upper center", ncol=3, fontsize=7,
-               bbox_to_anchor=(0.5, 0.93), frameon=False)
+    fig.legend(
+        handles=handles, loc="upper center", ncol=3, fontsize=7, bbox_to_anchor=(0.5, 0.93), frameon=False
+    )
     win = f"{win_s * 1e3:.0f} ms" if win_s < 1.0 else f"{win_s:.2f} s"
-    fig.suptitle(f"Fig. 13 — Expert rule activity (share of steps per {win} window)",
-                 fontsize=10, y=0.985)
+    fig.suptitle(f"Fig. 13 — Expert rule activity (share of steps per {win} window)", fontsize=10, y=0.985)
     fig.subplots_adjust(left=0.14, right=0.97, bottom=0.11, top=0.78)
     return fig
 
@@ -479,7 +490,7 @@ def _fig_errors(d: _Run) -> Figure:
         _line(axs[2], d.t, e[a] * _RAD2DEG, color=f"C{k + 3}", linewidth=0.9, label=f"e_{s}")
     for k, ax in enumerate(axs):
         d.mark(ax, legend=(k == 0))
-        ax.legend(loc="upper right", ncol=4)
+        ax.legend(loc="best", ncol=4)
     axs[0].set_ylabel("‖e_pos‖ (m)")
     axs[1].set_ylabel("position error (m)")
     axs[2].set_ylabel("attitude error (deg)")
@@ -552,24 +563,30 @@ class _Writer:
     def __init__(self, out_dir: Path, formats: tuple[str, ...], dpi: float):
         self.out_dir, self.formats, self.dpi = out_dir, formats, float(dpi)
         self.pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="octopid-png")
-        self.jobs: list[tuple[Path, Future]] = []
+        self.jobs: list[tuple[Path, Future | None]] = []
 
     def save(self, fig: Figure, stem: str) -> None:
+        for _, job in self.jobs:  # fail fast if an earlier PNG could not be written
+            if job is not None and job.done() and job.exception() is not None:
+                raise job.exception()
         for fmt in self.formats:
             if fmt == "png":
                 fig.set_dpi(self.dpi)
                 fig.canvas.draw()
                 rgb = np.array(np.asarray(fig.canvas.buffer_rgba())[..., :3])
                 job = self.pool.submit(
-                    _write_atomic, self.out_dir, stem, fmt,
+                    _write_atomic,
+                    self.out_dir,
+                    stem,
+                    fmt,
                     lambda fh, rgb=rgb: _encode_png(rgb, self.dpi, fh),
                 )
             else:
                 _write_atomic(
-                    self.out_dir, stem, fmt,
-                    lambda fh, fmt=fmt: fig.savefig(
-                        fh, format=fmt, dpi=self.dpi, metadata=_METADATA[fmt]
-                    ),
+                    self.out_dir,
+                    stem,
+                    fmt,
+                    lambda fh, fmt=fmt: fig.savefig(fh, format=fmt, dpi=self.dpi, metadata=_METADATA[fmt]),
                 )
                 job = None
             self.jobs.append((self.out_dir / f"{stem}.{fmt}", job))
@@ -588,6 +605,16 @@ class _Writer:
     def __exit__(self, *exc):
         self.pool.shutdown(wait=True)
         return False
+
+
+def _check_dpi(dpi) -> float:
+    try:
+        value = float(dpi)
+    except (TypeError, ValueError):
+        value = float("nan")
+    if not (math.isfinite(value) and value > 0):
+        raise ValueError(f"dpi = {dpi!r}; expected a finite number > 0")
+    return value
 
 
 def _prepare_dir(out_dir) -> Path:
@@ -621,7 +648,7 @@ def plot_all(result: Result, out_dir, formats=("png",), dpi: float = 150) -> lis
     Raises
     ------
     ValueError
-        If a format is not supported (the message names it).
+        If a format is not supported (the message names it) or ``dpi`` is not > 0.
 
     Notes
     -----
@@ -635,6 +662,7 @@ def plot_all(result: Result, out_dir, formats=("png",), dpi: float = 150) -> lis
     ``fig14_errors`` (position-error norm, position and attitude errors).
     """
     fmts = _check_formats(formats)
+    dpi = _check_dpi(dpi)
     out = _prepare_dir(out_dir)
     d = _Run(result)
     with mpl.rc_context(_STYLE), _Writer(out, fmts, dpi) as writer:
@@ -676,14 +704,18 @@ def plot_comparison(
     Raises
     ------
     ValueError
-        If ``results`` is empty or a format is not supported.
+        If ``results`` is empty, a format is not supported or ``dpi`` is not > 0.
     """
     fmts = _check_formats(formats)
+    dpi = _check_dpi(dpi)
     if not results:
         raise ValueError("plot_comparison: results is empty; expected at least one run")
     out = _prepare_dir(out_dir)
     runs = {str(k): _Run(v) for k, v in results.items()}
     first = next(iter(runs.values()))
+    spans = [(float(d.t[0]), float(d.t[-1])) for d in runs.values() if d.n]
+    t_lo = min((a for a, _ in spans), default=0.0)
+    t_hi = max((b for _, b in spans), default=0.0)
 
     def label(name, d):
         return f"{name} (diverged)" if d.t_div is not None else name
@@ -692,10 +724,20 @@ def plot_comparison(
         ("x", "Position x", "x (m)", lambda d: d.pos[:, 0], lambda d: d.pos_ref[:, 0]),
         ("y", "Position y", "y (m)", lambda d: d.pos[:, 1], lambda d: d.pos_ref[:, 1]),
         ("z", "Altitude z", "z (m)", lambda d: d.pos[:, 2], lambda d: d.pos_ref[:, 2]),
-        ("phi", "Roll angle φ", "φ (deg)", lambda d: d.att[:, 0] * _RAD2DEG,
-         lambda d: d.att_ref[:, 0] * _RAD2DEG),
-        ("theta", "Pitch angle θ", "θ (deg)", lambda d: d.att[:, 1] * _RAD2DEG,
-         lambda d: d.att_ref[:, 1] * _RAD2DEG),
+        (
+            "phi",
+            "Roll angle φ",
+            "φ (deg)",
+            lambda d: d.att[:, 0] * _RAD2DEG,
+            lambda d: d.att_ref[:, 0] * _RAD2DEG,
+        ),
+        (
+            "theta",
+            "Pitch angle θ",
+            "θ (deg)",
+            lambda d: d.att[:, 1] * _RAD2DEG,
+            lambda d: d.att_ref[:, 1] * _RAD2DEG,
+        ),
     )
     pool = _FigurePool()
     with mpl.rc_context(_STYLE), _Writer(out, fmts, dpi) as writer:
@@ -706,25 +748,25 @@ def plot_comparison(
                 if d.t_div is not None:
                     ax.axvline(d.t_div, color=f"C{k % 8}", linestyle=":", linewidth=1.2)
             _line(ax, first.t, ref(first), label="reference", **_REF_STYLE)
-            first.tlim(ax)
-            _finish_single(fig, ax, f"Comparison — {title}", "time (s)", ylabel,
-                           loc="upper left" if key == "z" else "upper right")
+            if t_hi > t_lo:
+                ax.set_xlim(t_lo, t_hi)
+            _finish_single(fig, ax, f"Comparison — {title}", "time (s)", ylabel)
             writer.save(fig, f"{prefix}_{key}")
 
         fig = _new_figure(6.4, 5.6)
         ax = fig.add_subplot(projection="3d")
         i = _stride(first.n, _MAX_POINTS_3D)
-        ax.plot(first.pos_ref[i, 0], first.pos_ref[i, 1], first.pos_ref[i, 2],
-                label="reference", **_REF_STYLE)
+        ax.plot(
+            first.pos_ref[i, 0], first.pos_ref[i, 1], first.pos_ref[i, 2], label="reference", **_REF_STYLE
+        )
         for k, (name, d) in enumerate(runs.items()):
             j = _stride(d.n, _MAX_POINTS_3D)
-            ax.plot(d.pos[j, 0], d.pos[j, 1], d.pos[j, 2], color=f"C{k % 8}",
-                    label=label(name, d))
+            ax.plot(d.pos[j, 0], d.pos[j, 1], d.pos[j, 2], color=f"C{k % 8}", label=label(name, d))
         ax.set_xlabel("x (m)")
         ax.set_ylabel("y (m)")
         ax.set_zlabel("z (m)")
-        ax.set_title("Comparison — 3D trajectory")
-        ax.legend(loc="upper left")
+        fig.suptitle("Comparison — 3D trajectory", fontsize=10, y=0.97)
+        ax.legend(loc="upper left", bbox_to_anchor=(0.0, 1.0))
         fig.subplots_adjust(left=0.0, right=0.95, bottom=0.04, top=0.93)
         writer.save(fig, f"{prefix}_trajectory_3d")
         return writer.close()
