@@ -7,6 +7,7 @@ Bad input (a scenario file, a ``--set`` override, an option) prints one line
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -79,14 +80,30 @@ def build_parser() -> argparse.ArgumentParser:
                    metavar="FMT[,FMT]", help="figure formats: png, svg, pdf (default png)")
     r.add_argument("--csv-every", type=_positive_int, default=1, metavar="N",
                    help="write every N-th control step to timeseries.csv (default 1: all)")
-    r.add_argument("--t-skip", type=float, default=10.0, metavar="S",
-                   help="ignore the first S seconds in the 3D tracking error (default 10)")
     r.add_argument("--no-plots", action="store_true", help="skip the figures")
     r.add_argument("--fail-on-divergence", action="store_true",
                    help=f"exit with status {EXIT_DIVERGED} when the run diverges")
 
     sub.add_parser("presets", help="list the scenario presets",
                    description="List the scenario presets shipped with octopid.")
+
+    c = sub.add_parser(
+        "check",
+        help="feasibility and stability report of a configuration (terminal table + JSON)",
+        description=(
+            "Check a scenario without flying it: rotor-limited thrust and thrust-to-weight "
+            "versus F_Tmax, hover speed and headroom, the moments the rotors can produce "
+            "around hover versus the Table-4 saturations, the tilt the thrust margin allows, "
+            "and every loop linearised about hover (discrete at ts, with each expert-rule "
+            "regime) with its closed-loop poles and margins, swept over ts.  Exits 0 when "
+            "nothing is blocking, 1 otherwise."
+        ),
+    )
+    c.add_argument("scenario", metavar="SCENARIO_OR_PRESET")
+    c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a scenario value (as for run)")
+    c.add_argument("--json", type=Path, default=None, metavar="FILE",
+                   help="also write the full report (every number) as JSON")
     return p
 
 
@@ -110,10 +127,96 @@ def _cmd_presets(args) -> int:
     return 0
 
 
-def _cmd_run(args) -> int:
+def _in_child(fn):
+    """Run ``fn()`` in a forked process; return a function that waits and gives its result.
+
+    The result travels back pickled through a pipe; an exception in the child is raised
+    again in the parent.  Where fork is unavailable, ``fn`` runs at once in this process.
+    """
+    import pickle
+
+    if not hasattr(os, "fork"):
+        value = fn()
+        return lambda: value
+    r, w = os.pipe()
+    pid = os.fork()
+    if pid == 0:  # child
+        os.close(r)
+        code = 0
+        try:
+            payload = pickle.dumps((True, fn()))
+        except BaseException as exc:  # report everything to the parent
+            payload = pickle.dumps((False, exc))
+            code = 1
+        with os.fdopen(w, "wb") as fh:
+            fh.write(payload)
+        os._exit(code)
+    os.close(w)
+
+    def wait():
+        with os.fdopen(r, "rb") as fh:
+            data = fh.read()
+        os.waitpid(pid, 0)
+        ok, value = pickle.loads(data) if data else (False, RuntimeError("plotting process died"))
+        if not ok:
+            raise value
+        return value
+
+    return wait
+
+
+def summary_table(metrics: dict, title: str):
+    """A compact rich table of a run's metrics: one row per axis, then the key figures."""
     from rich.table import Table
 
-    from .metrics import compute_metrics, summary_rows
+    def f(v, fmt, scale=1.0):
+        return "n/a" if v is None else format(v * scale, fmt)
+
+    table = Table(title=title)
+    for col in ("axis", "RMSE", "max |e|", "ITAE", "min (at s)", "max (at s)", "settling"):
+        table.add_column(col, justify="right" if col != "axis" else "left")
+    for axis, a in metrics["axes"].items():
+        angle = axis in ("phi", "theta", "psi")
+        unit, scale = ("deg", 57.29577951308232) if angle else ("m", 1.0)
+        pk = a.get("peaks")
+        if pk is None:
+            lo = hi = ""
+        else:
+            lo = f"{f(pk['min_deg'], '.3f')} ({f(pk['min_time'], '.2f')})"
+            hi = f"{f(pk['max_deg'], '.3f')} ({f(pk['max_time'], '.2f')})"
+        table.add_row(axis, f"{f(a['rmse'], '.4f', scale)} {unit}",
+                      f"{f(a['max_abs_error'], '.4f', scale)} {unit}", f(a["itae"], ".4g"),
+                      lo, hi, f"{f(a['settling_time'], '.2f')} s")
+    return table
+
+
+def _key_figures(metrics: dict) -> list[str]:
+    th = metrics["thrust"]
+    sat = metrics["saturation"]
+
+    def f(v, fmt):
+        return "n/a" if v is None else format(v, fmt)
+
+    rules = []
+    for axis, shares in metrics["rules"].items():
+        fired = [f"R{k}:{100 * v:.0f}%" for k, v in enumerate(shares) if v and k > 0]
+        if fired:
+            rules.append(f"{axis} " + " ".join(fired))
+    return [
+        f"3D position error: RMS {f(metrics['rms_3d'], '.4f')} m, max {f(metrics['max_3d'], '.4f')} m;"
+        f" RMS after the first 10 s: {f(metrics['rms_3d_after_10s'], '.4f')} m",
+        f"thrust F_Tc (saturated): initial {f(th['initial'], '.1f')} N, min {f(th['min'], '.1f')} N,"
+        f" max {f(th['max'], '.1f')} N, final {f(th['final'], '.1f')} N (hover m g = "
+        f"{f(th.get('hover'), '.2f')} N)",
+        f"time with a rotor at its limit {100 * (sat.get('rotor') or 0):.1f}%, thrust saturated "
+        f"{100 * (sat.get('thrust') or 0):.1f}%, tilt reference saturated "
+        f"{100 * (sat.get('tilt_ref') or 0):.1f}%, moment saturated {100 * (sat.get('moment') or 0):.1f}%",
+        "expert rules: " + ("; ".join(rules) if rules else "none (classic PIDs)"),
+    ]
+
+
+def _cmd_run(args) -> int:
+    from .metrics import compute_metrics
     from .output import write_json, write_timeseries_csv
     from .scenario import load_scenario
     from .sim import simulate
@@ -122,28 +225,32 @@ def _cmd_run(args) -> int:
     sc = load_scenario(args.scenario, args.overrides)
     out = args.out if args.out is not None else Path("out") / sc.name
     result = simulate(sc)
-    metrics = compute_metrics(result, t_skip=args.t_skip)
+    metrics = compute_metrics(result)
     out.mkdir(parents=True, exist_ok=True)
-    files = []
-    if not args.no_plots:
+
+    def figures():
         from .plots import plot_all
 
-        files += plot_all(result, out, formats=args.formats)
-    files.append(write_timeseries_csv(out / "timeseries.csv", result, every=args.csv_every))
-    files.append(write_json(out / "metrics.json", metrics))
-    files.append(write_json(out / "scenario.json", sc.model_dump(mode="json")))
+        return plot_all(result, out, formats=args.formats)
+
+    # the figures are drawn in a second process (fork) while this one writes the data
+    plotting = None if args.no_plots else _in_child(figures)
+    files = [
+        write_timeseries_csv(out / "timeseries.csv", result, every=args.csv_every),
+        write_json(out / "metrics.json", metrics),
+        write_json(out / "scenario.json", sc.model_dump(mode="json")),
+    ]
+    if plotting is not None:
+        files += plotting()
     con = _console()
-    table = Table(title=f"octopid run {sc.name}", show_header=False)
-    table.add_column("metric", style="bold")
-    table.add_column("value")
-    for label, value in summary_rows(metrics):
-        table.add_row(label, value)
-    con.print(table)
+    con.print(summary_table(metrics, f"octopid run {sc.name}"))
+    for line in _key_figures(metrics):
+        con.print(line)
     meta = result.meta
+    simulated = meta["diverged_at_s"] if result.diverged else meta["duration_s"]
     con.print(
-        f"simulated {meta['duration_s'] if not result.diverged else meta['diverged_at_s']:.3f} s "
-        f"in {meta['wall_time_s'] * 1e3:.0f} ms ({meta['steps_per_s'] / 1e6:.2f} M control "
-        f"steps/s); total {time.perf_counter() - t_start:.2f} s; {len(files)} files in {out}"
+        f"simulated {simulated:.3f} s in {meta['wall_time_s'] * 1e3:.0f} ms; total "
+        f"{time.perf_counter() - t_start:.2f} s; {len(files)} files in {out}"
     )
     if result.diverged:
         con.print(f"[bold red]DIVERGED[/]: {result.reason}")
@@ -151,7 +258,20 @@ def _cmd_run(args) -> int:
     return 0
 
 
-COMMANDS = {"run": _cmd_run, "presets": _cmd_presets}
+def _cmd_check(args) -> int:
+    from .check import render, run_check
+    from .output import write_json
+    from .scenario import load_scenario
+
+    sc = load_scenario(args.scenario, args.overrides)
+    report = run_check(sc)
+    render(report, _console())
+    if args.json is not None:
+        write_json(args.json, report.to_dict())
+    return 1 if report.blocking else 0
+
+
+COMMANDS = {"run": _cmd_run, "presets": _cmd_presets, "check": _cmd_check}
 
 
 def main(argv=None) -> int:

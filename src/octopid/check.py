@@ -1,0 +1,1001 @@
+"""Pre-flight check of a scenario: thrust, moment and tilt authority, linear loop stability.
+
+:func:`run_check` looks at a :class:`~octopid.scenario.Scenario` without simulating it and
+returns a :class:`CheckReport` of one-line :class:`Finding` s that say what each number
+means for flight:
+
+1. **Thrust** (eq. 8, 25): the rotor-limited total thrust ``n c_T w_max^2`` and the
+   thrust-to-weight ratio against ``F_Tmax`` of Table 4, the hover rotor speed and the
+   thrust headroom.
+2. **Moments around hover** (eq. 18, 22, 27): the largest roll, pitch and yaw moment the
+   rotors can produce while they hold the hover thrust and keep the two other moments at
+   zero -- a linear program over ``U = w^2`` in ``[w_min^2, w_max^2]`` -- against the moment
+   saturations ``u_phi``, ``u_theta``, ``u_psi`` of Table 4.
+3. **Tilt** (eq. 23, 29): the tilt at which the rotors can still hold altitude,
+   ``acos(m g / T_max)``, against the ``phi_d`` / ``theta_d`` saturation, and ``F_Tc`` at
+   the combined worst tilt.
+4. **Linear stability** of every loop linearised about hover and sampled with a zero-order
+   hold at ``ts`` (python-control): closed-loop poles, gain and phase margins, for the
+   classic PID and for every Expert-PID rule regime read as a linear controller.
+5. **ts dependence**: item 4 for every sample time of ``ts_values``.
+6. An overall **verdict**.
+
+Linear models (z up, FLU body, small angles, psi = 0; see ``docs/model.md``)
+------------------------------------------------------------------------------
+* roll / pitch: ``tau -> phi``: ``1 / (J s^2)`` with ``J = 1 / (J^-1)_ii`` (eq. 4, 26);
+* yaw: ``1 / (J_zz s^2)``;
+* altitude: ``u_z -> z``: ``1 / s^2`` -- with ``F_Tc = m (g + u_z) / (cos phi_d cos theta_d)``
+  (eq. 23, z up) ``u_z`` is an acceleration command;
+* navigation: ``u_x = theta_d`` is directly an angle in rad (eq. 29) and ``x'' = g theta``;
+  ``theta`` follows ``theta_d`` through the closed attitude loop.  The zero-order hold is
+  applied to the moment, so the sampled navigation plant ``theta_d -> x`` is the exact ZOH
+  discretisation of the cascade ``tau -> (theta, x)`` with the attitude loop closed in
+  discrete time.  It refines ``T_att(z) ZOH{g/s^2}``, which would treat ``theta`` as held
+  constant between samples (it is not: the moment is held); at small ``ts`` the two agree.
+  ``y`` is the mirror image (``y'' = -g
+  phi`` and ``phi_d = -u_y``, so the loop is the same with the roll loop inside).  Regime
+  pairing (stated in ``data["nav_attitude_regime"]``): the navigation ``base`` regime runs
+  with the attitude PID alone (``base``, the classic cascade); rule 5 and every other
+  navigation regime with the attitude rule-5 regime (the one that acts near equilibrium;
+  the PID itself for a classic attitude loop);
+* a first-order motor lag (``motor_time_constant_s > 0``) is added to every plant input.
+
+Controllers (checked against ``control/pid.py``): ``e_i`` is updated *before* use
+(``e_i(t) = e_i(t-1) + e(t) ts``), so ``C(z) = kp + kd (1 - z^-1)/ts + ki ts z / (z - 1)``.
+An Expert PID (Sec. 3.1, eq. 11-17) is analysed regime by regime: ``base`` (the PID alone),
+rule 1 tier c ``C_c PID`` (eq. 11), rules 2 and 4 strong/weak ``u(t) = u(t-1) + k P(t)``,
+i.e. ``k PID / (1 - z^-1)`` (eq. 12, 13, 15, 16), rule 5 ``k5 PID`` (eq. 17).  Rule 3 (eq.
+14) holds ``u`` and has no feedback while it acts.  Derivative on measurement gives the same
+loop transfer function (it only changes the reference path); output limits and
+anti-windup are ignored (linear analysis).
+
+Margins are those of :func:`control.stability_margins`, computed on the exact bilinear image
+``z = (1 + w ts/2) / (1 - w ts/2)`` of the discrete loop (the unit circle maps onto the
+imaginary axis, so gain and phase margins are unchanged; frequencies are mapped back to
+rad/s).  This is python-control's polynomial method on a well-conditioned model; applied to
+the z-domain polynomials directly it loses accuracy at small ``ts`` (poles cluster at 1).
+"""
+
+from __future__ import annotations
+
+import math
+import warnings
+from dataclasses import dataclass, field
+from functools import lru_cache
+from typing import NamedTuple
+
+import control
+import numpy as np
+from scipy.optimize import linprog
+
+from .airframe import RPM_TO_RAD_S
+
+__all__ = [
+    "SEVERITIES",
+    "DEFAULT_TS_VALUES",
+    "Finding",
+    "CheckReport",
+    "run_check",
+    "render",
+    "pid_controller",
+    "double_integrator",
+    "analyse_loop",
+    "controller_regimes",
+]
+
+SEVERITIES = ("ok", "warning", "blocking")
+DEFAULT_TS_VALUES = (0.0001, 0.0005, 0.001, 0.002, 0.005, 0.01)
+
+#: thresholds of the warnings
+HEADROOM_WARN = 0.30  # thrust headroom above hover, fraction of the weight (T/W < 1.3)
+TILT_MARGIN_WARN = 0.20  # thrust left at the worst tilt, fraction of F_Tc there
+_STABLE_TOL = 1e-10  # |z| < 1 - tol counts as asymptotically stable
+
+#: the Expert regimes that act near equilibrium: an unstable one is blocking
+NEAR_EQUILIBRIUM = ("base", "pid", "rule5")
+_LOOPS = ("phi", "theta", "psi", "z", "x", "y")
+_LOOP_LABEL = {"phi": "roll", "theta": "pitch", "psi": "yaw", "z": "altitude",
+               "x": "navigation x", "y": "navigation y"}
+
+
+# --------------------------------------------------------------------------------------------
+# Report
+# --------------------------------------------------------------------------------------------
+
+
+class Finding(NamedTuple):
+    """One line of a check: ``(severity, topic, message, numbers)``.
+
+    ``severity`` is ``"ok"``, ``"warning"`` or ``"blocking"``; ``message`` is one line that
+    says what the numbers mean for flight; ``numbers`` holds them (SI units).
+    """
+
+    severity: str
+    topic: str
+    message: str
+    numbers: dict
+
+
+def _clean(obj):
+    """JSON-ready copy: numpy -> Python, non-finite floats -> None, tuples -> lists."""
+    if isinstance(obj, dict):
+        return {str(k): _clean(v) for k, v in obj.items()}
+    if isinstance(obj, list | tuple):
+        return [_clean(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return _clean(obj.tolist())
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
+    if isinstance(obj, int | np.integer):
+        return int(obj)
+    if isinstance(obj, float | np.floating):
+        v = float(obj)
+        return v if math.isfinite(v) else None
+    if isinstance(obj, complex | np.complexfloating):
+        return [_clean(obj.real), _clean(obj.imag)]
+    return obj
+
+
+@dataclass
+class CheckReport:
+    """Result of :func:`run_check`.
+
+    Attributes
+    ----------
+    scenario_name : str
+    findings : list of Finding
+        In the order thrust, moments, tilt, linear loops, ts sweep, verdict.
+    data : dict
+        Every number computed (SI units); ``data["ts_sweep"][loop][regime]`` is a list of
+        ``{ts, stable, max_abs_pole, gm_db, pm_deg}``.
+    """
+
+    scenario_name: str
+    findings: list[Finding] = field(default_factory=list)
+    data: dict = field(default_factory=dict)
+
+    @property
+    def blocking(self) -> list[Finding]:
+        """The blocking findings (the verdict itself excluded)."""
+        return [f for f in self.findings if f.severity == "blocking" and f.topic != "verdict"]
+
+    @property
+    def warnings(self) -> list[Finding]:
+        """The warnings (the verdict itself excluded)."""
+        return [f for f in self.findings if f.severity == "warning" and f.topic != "verdict"]
+
+    @property
+    def verdict(self) -> Finding:
+        return next(f for f in self.findings if f.topic == "verdict")
+
+    def to_dict(self) -> dict:
+        """JSON-serialisable form (non-finite numbers become ``None``)."""
+        return _clean({
+            "scenario_name": self.scenario_name,
+            "findings": [f._asdict() for f in self.findings],
+            "blocking": [f.topic for f in self.blocking],
+            "data": self.data,
+        })
+
+
+_STYLE = {"ok": "green", "warning": "yellow", "blocking": "bold red"}
+
+
+def render(report: CheckReport, console=None) -> None:
+    """Print a short header and a rich table (severity, topic, finding) of ``report``.
+
+    Parameters
+    ----------
+    report : CheckReport
+    console : rich.console.Console, optional
+        A new ``Console()`` when omitted.
+    """
+    from rich.console import Console
+    from rich.table import Table
+
+    con = console if console is not None else Console(highlight=False)
+    d = report.data
+    nb, nw = len(report.blocking), len(report.warnings)
+    v = report.verdict
+    con.print(
+        f"[bold]octopid check {report.scenario_name}[/]: ts {_fmt_ts(d['ts_s'])}, "
+        f"{d['thrust']['n_rotors']} rotors, m {d['thrust']['mass_kg']:g} kg; "
+        f"[{_STYLE[v.severity]}]{v.severity.upper()}[/] ({nb} blocking, {nw} warnings)"
+    )
+    table = Table(show_lines=False)
+    table.add_column("severity", no_wrap=True)
+    table.add_column("topic", style="bold", no_wrap=True)
+    table.add_column("finding")
+    for f in report.findings:
+        table.add_row(f"[{_STYLE[f.severity]}]{f.severity}[/]", f.topic, f.message)
+    con.print(table)
+
+
+# --------------------------------------------------------------------------------------------
+# Formatting helpers
+# --------------------------------------------------------------------------------------------
+
+
+def _fmt_ts(ts: float) -> str:
+    ms = ts * 1e3
+    return f"{ms:g} ms"
+
+
+def _db(x: float) -> float:
+    if x is None or not math.isfinite(x) or x <= 0.0:
+        return math.inf if x is not None and x == math.inf else math.nan
+    return 20.0 * math.log10(x)
+
+
+def _fmt_db(x) -> str:
+    if x is None or (isinstance(x, float) and math.isnan(x)):
+        return "n/a"
+    if math.isinf(x):
+        return "inf"
+    return f"{x:+.1f} dB"
+
+
+def _fmt_margins(res) -> str:
+    """'GM +52.2/-25.6 dB, PM 26 deg' (gain may grow / shrink by that much)."""
+    up, low = res["gm_up_db"], res["gm_low_db"]
+    if math.isinf(up) and math.isinf(low):
+        gm = "no phase crossover (GM inf)"
+    elif math.isinf(low):
+        gm = f"GM {_fmt_db(up)}"
+    elif math.isinf(up):
+        gm = f"GM {_fmt_db(low)} (gain decrease)"
+    else:
+        gm = f"GM {up:+.1f}/{low:+.1f} dB"
+    return f"{gm}, PM {_fmt_deg(res['pm_deg'])}"
+
+
+def _fmt_rate(x: float) -> str:
+    return f"{x:.0f}" if abs(x) >= 100 else f"{x:.3g}"
+
+
+def _fmt_deg(x) -> str:
+    if x is None or not math.isfinite(x):
+        return "n/a"
+    return f"{x:.0f} deg"
+
+
+def _rpm(w_rad_s: float) -> float:
+    return w_rad_s / RPM_TO_RAD_S
+
+
+# --------------------------------------------------------------------------------------------
+# Linear models (python-control)
+# --------------------------------------------------------------------------------------------
+
+
+def pid_controller(kp, ki, kd, ts, gain=1.0, incremental=False) -> control.StateSpace:
+    """Discrete PID of eq. 24/26/28 (and an Expert regime of it) as a state-space model.
+
+    ``P(z) = kp + kd (1 - z^-1)/ts + ki ts z/(z - 1)`` -- the integral ``e_i(t) = e_i(t-1)
+    + e(t) ts`` is updated before use, as in ``control/pid.py`` -- times ``gain``;
+    ``incremental=True`` gives ``u(t) = u(t-1) + gain P(t)``, i.e. ``gain P / (1 - z^-1)``
+    (Expert rules 2 and 4, eq. 12-16).
+
+    The realisation is minimal (no derivative state when ``kd == 0``, no integral state when
+    ``ki == 0``) so that an absent term adds no spurious pole at ``z = 0`` or ``z = 1``.
+    States: ``e(t-1)``, ``e_i(t-1)``, ``u(t-1)``.
+
+    Parameters
+    ----------
+    kp, ki, kd : float
+        PID gains.
+    ts : float
+        Sample time in s.
+    gain : float, optional
+        Regime gain (``C_c``, ``k_1..k_5``).
+    incremental : bool, optional
+        Incremental regime ``u(t) = u(t-1) + gain P(t)``.
+
+    Returns
+    -------
+    control.StateSpace
+        Discrete (``dt = ts``), input ``e``, output ``u``.
+    """
+    a, b, c = [], [], []
+    if kd:
+        a.append(0.0)
+        b.append(1.0)
+        c.append(-kd / ts)
+    if ki:
+        a.append(1.0)
+        b.append(ts)
+        c.append(ki)
+    n = len(a)
+    A = np.diag(a) if n else np.zeros((0, 0))
+    B = np.array(b, dtype=float).reshape(n, 1)
+    C = gain * np.array(c, dtype=float).reshape(1, n)
+    D = np.array([[gain * (kp + kd / ts + ki * ts)]])
+    if incremental:
+        A2 = np.zeros((n + 1, n + 1))
+        A2[:n, :n] = A
+        A2[n, :n] = C[0]
+        A2[n, n] = 1.0
+        A, B, C = A2, np.vstack([B, D]), np.hstack([C, [[1.0]]])
+    if A.shape[0] == 0:
+        return control.ss([], [], [], D, ts)
+    return control.ss(A, B, C, D, ts)
+
+
+def _continuous_chain(b, lag_s):
+    """Continuous ``b / s^2`` (input -> position), optionally behind ``1 / (lag_s s + 1)``."""
+    if lag_s > 0.0:
+        A = [[0.0, 1.0, 0.0], [0.0, 0.0, b], [0.0, 0.0, -1.0 / lag_s]]
+        return control.ss(A, [[0.0], [0.0], [1.0 / lag_s]], [[1.0, 0.0, 0.0]], [[0.0]])
+    return control.ss([[0.0, 1.0], [0.0, 0.0]], [[0.0], [b]], [[1.0, 0.0]], [[0.0]])
+
+
+@lru_cache(maxsize=512)
+def _zoh_chain(b, lag_s, ts):
+    return control.c2d(_continuous_chain(b, lag_s), ts, "zoh")
+
+
+def double_integrator(b, ts, lag_s=0.0) -> control.StateSpace:
+    """ZOH discretisation of ``b / s^2`` (e.g. ``b = 1/J`` for an attitude axis).
+
+    Parameters
+    ----------
+    b : float
+        Input gain (``1/J`` for a moment input, 1 for the altitude acceleration command).
+    ts : float
+        Sample time in s.
+    lag_s : float, optional
+        First-order actuator (motor) time constant; 0 for none.
+    """
+    return _zoh_chain(float(b), float(lag_s), float(ts))
+
+
+@lru_cache(maxsize=512)
+def _zoh_nav(b_att, g, lag_s, ts):
+    """ZOH discretisation of moment -> (attitude angle, position): ``a'' = b tau``,
+    ``x'' = g a`` (2 outputs)."""
+    if lag_s > 0.0:
+        A = np.zeros((5, 5))
+        A[0, 1] = 1.0
+        A[1, 4] = b_att
+        A[4, 4] = -1.0 / lag_s
+        A[2, 3] = 1.0
+        A[3, 0] = g
+        B = np.zeros((5, 1))
+        B[4, 0] = 1.0 / lag_s
+    else:
+        A = np.zeros((4, 4))
+        A[0, 1] = 1.0
+        A[2, 3] = 1.0
+        A[3, 0] = g
+        B = np.zeros((4, 1))
+        B[1, 0] = b_att
+    C = np.zeros((2, A.shape[0]))
+    C[0, 0] = 1.0
+    C[1, 2] = 1.0
+    return control.c2d(control.ss(A, B, C, np.zeros((2, 1))), ts, "zoh")
+
+
+def _wplane(L: control.StateSpace) -> control.StateSpace | None:
+    """Continuous system ``Lw(w) = L((1 + w T/2) / (1 - w T/2))`` (exact bilinear image)."""
+    T = L.dt
+    A, B, C, D = (np.asarray(m, dtype=float) for m in (L.A, L.B, L.C, L.D))
+    n = A.shape[0]
+    eye = np.eye(n)
+    if np.linalg.cond(eye + A) > 1e12:
+        return None
+    M = np.linalg.inv(eye + A)
+    return control.ss((2.0 / T) * M @ (A - eye), M @ B, (4.0 / T) * C @ M, D - C @ M @ B)
+
+
+def _margins(L: control.StateSpace) -> dict:
+    """Gain and phase margins of the discrete loop ``L`` (python-control).
+
+    :func:`control.stability_margins` with ``returnall=True`` gives every crossing; as its
+    default does, ``gm_db`` is the gain margin closest to 0 dB and ``pm_deg`` the phase
+    margin closest to 0 deg; ``gm_up_db`` / ``gm_low_db`` are the nearest gain margins
+    above / below 1 (how much the loop gain may grow / shrink before stability changes).
+    """
+    T = L.dt
+    out = {"gm_db": math.inf, "gm_up_db": math.inf, "gm_low_db": -math.inf,
+           "pm_deg": math.inf, "wpc_rad_s": math.nan, "wgc_rad_s": math.nan}
+    Lw = _wplane(L)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        try:
+            if Lw is not None:
+                gms, pms, _sm, wpcs, wgcs, _ws = control.stability_margins(Lw, returnall=True)
+                wpcs = (2.0 / T) * np.arctan(np.asarray(wpcs, dtype=float) * T / 2.0)
+                wgcs = (2.0 / T) * np.arctan(np.asarray(wgcs, dtype=float) * T / 2.0)
+            else:  # pragma: no cover - only for a loop with a pole at z = -1
+                gms, pms, _sm, wpcs, wgcs, _ws = control.stability_margins(
+                    L, method="frd", returnall=True)
+        except Exception:  # noqa: BLE001 - a loop whose margins do not exist
+            return out
+    gms = np.atleast_1d(np.asarray(gms, dtype=float))
+    pms = np.atleast_1d(np.asarray(pms, dtype=float))
+    wpcs = np.atleast_1d(wpcs)
+    wgcs = np.atleast_1d(wgcs)
+    ok = np.isfinite(gms) & (gms > 0.0)
+    gms, wpcs = gms[ok], wpcs[ok]
+    if gms.size:
+        i = int(np.argmin(np.abs(np.log(gms))))
+        out["gm_db"] = _db(float(gms[i]))
+        out["wpc_rad_s"] = float(wpcs[i])
+        if np.any(gms > 1.0):
+            out["gm_up_db"] = _db(float(np.min(gms[gms > 1.0])))
+        if np.any(gms < 1.0):
+            out["gm_low_db"] = _db(float(np.max(gms[gms < 1.0])))
+    if pms.size:
+        j = int(np.argmin(np.abs(pms)))
+        out["pm_deg"] = float(pms[j])
+        out["wgc_rad_s"] = float(wgcs[j])
+    return out
+
+
+def analyse_loop(controller: control.StateSpace, plant: control.StateSpace) -> dict:
+    """Closed-loop poles and margins of ``controller`` in series with ``plant``, unit
+    negative feedback (discrete, same ``dt``).
+
+    Returns
+    -------
+    dict
+        ``stable`` (all poles strictly inside the unit circle), ``max_abs_pole``,
+        ``max_re_s`` (largest real part of ``log(z)/ts``, 1/s: the growth rate of the
+        least damped mode), ``poles`` (``[re, im]`` pairs), ``gm_db`` (python-control's gain
+        margin: the crossing closest to 0 dB; negative when a gain *decrease* by that much
+        changes stability), ``gm_up_db`` / ``gm_low_db`` (nearest crossing above / below 1),
+        ``pm_deg``, ``wpc_rad_s``, ``wgc_rad_s``.
+    """
+    ts = plant.dt
+    L = control.series(controller, plant)
+    cl = control.feedback(L, 1)
+    z = np.linalg.eigvals(np.asarray(cl.A, dtype=float)) if cl.nstates else np.zeros(0)
+    mag = np.abs(z)
+    max_abs = float(mag.max()) if mag.size else 0.0
+    with np.errstate(divide="ignore"):
+        s = np.log(z.astype(complex)) / ts
+    max_re = float(np.max(s.real)) if s.size else -math.inf
+    res = {
+        "stable": bool(max_abs < 1.0 - _STABLE_TOL),
+        "max_abs_pole": max_abs,
+        "max_re_s": max_re,
+        "poles": [[float(p.real), float(p.imag)] for p in sorted(z, key=lambda p: -abs(p))],
+    }
+    res.update(_margins(L))
+    return res
+
+
+def controller_regimes(spec) -> list[tuple[str, float, bool]]:
+    """Linear regimes ``(name, gain, incremental)`` of a gains section (classic or expert).
+
+    A classic PID has the single regime ``pid``.  An Expert PID has ``base`` (the PID
+    alone), ``rule1-C1`` .. ``rule1-C4`` (eq. 11), ``rule2-strong`` / ``rule2-weak`` (k1, k2,
+    incremental, eq. 12-13), ``rule4-strong`` / ``rule4-weak`` (k3, k4, incremental,
+    eq. 15-16) and ``rule5`` (k5, eq. 17).
+    """
+    if spec.type != "expert":
+        return [("pid", 1.0, False)]
+    C, k = spec.C, spec.k
+    return [
+        ("base", 1.0, False),
+        *[(f"rule1-C{i + 1}", float(C[i]), False) for i in range(4)],
+        ("rule2-strong", float(k[0]), True),
+        ("rule2-weak", float(k[1]), True),
+        ("rule4-strong", float(k[2]), True),
+        ("rule4-weak", float(k[3]), True),
+        ("rule5", float(k[4]), False),
+    ]
+
+
+def _near_equilibrium_regime(spec) -> tuple[str, float, bool]:
+    """The regime that acts at equilibrium: rule 5 of an Expert PID, else the PID."""
+    regs = controller_regimes(spec)
+    return regs[-1] if spec.type == "expert" else regs[0]
+
+
+def _attitude_pairing(att_spec, nav_regime: str) -> tuple[str, float, bool]:
+    """Attitude regime inside a navigation regime: ``base`` pairs with the attitude PID
+    alone (``base`` / ``pid``, the classic cascade); every other navigation regime with the
+    attitude regime that acts near equilibrium (rule 5 of an Expert PID, else the PID)."""
+    if nav_regime in ("base", "pid"):
+        return controller_regimes(att_spec)[0]
+    return _near_equilibrium_regime(att_spec)
+
+
+@lru_cache(maxsize=4096)
+def _analyse_single(pid, regime, b, lag_s, ts):
+    kp, ki, kd = pid
+    _name, gain, inc = regime
+    if gain == 0.0:
+        return None
+    return analyse_loop(pid_controller(kp, ki, kd, ts, gain, inc), double_integrator(b, ts, lag_s))
+
+
+@lru_cache(maxsize=4096)
+def _analyse_nav(pid, regime, att_pid, att_regime, b_att, g, lag_s, ts):
+    kp, ki, kd = pid
+    _name, gain, inc = regime
+    if gain == 0.0 or att_regime[1] == 0.0:
+        return None
+    akp, aki, akd = att_pid
+    c_att = pid_controller(akp, aki, akd, ts, att_regime[1], att_regime[2])
+    plant = _zoh_nav(b_att, g, lag_s, ts)  # outputs [angle, position]
+    inner = control.feedback(control.series(c_att, plant), np.array([[1.0, 0.0]]))
+    nav_plant = inner[1, 0]
+    return analyse_loop(pid_controller(kp, ki, kd, ts, gain, inc), nav_plant)
+
+
+# --------------------------------------------------------------------------------------------
+# Items 1-3: thrust, moments, tilt
+# --------------------------------------------------------------------------------------------
+
+
+def _rotor_bounds(af, failed):
+    lo, hi = af.speed_min_rad_s**2, af.speed_max_rad_s**2
+    return [(0.0, 0.0) if k in failed else (lo / hi, 1.0) for k in range(af.n_rotors)], hi
+
+
+def _lp_extreme(C, row, sign, fixed_rows, fixed_vals, bounds, scale):
+    """max sign * (C[row] U) s.t. C[fixed_rows] U = fixed_vals, U/scale in bounds."""
+    Cs = C * scale
+    res = linprog(-sign * Cs[row], A_eq=Cs[fixed_rows], b_eq=fixed_vals, bounds=bounds,
+                  method="highs")
+    if res.status != 0:
+        return None, None
+    return float(sign * (Cs[row] @ res.x)), res.x * scale
+
+
+def _thrust_findings(sc, data, findings):
+    af = sc.airframe.airframe
+    failed = {k - 1 for k in sc.airframe.failed_rotors}
+    n_act = af.n_rotors - len(failed)
+    W = af.weight_N
+    C = np.asarray(af.effectiveness, dtype=float)
+    bounds, umax = _rotor_bounds(af, failed)
+    t_rotor = n_act * af.c_T * af.speed_max_rad_s**2
+    # the largest thrust with zero moments (equals t_rotor for a symmetric layout)
+    t_trim, _ = _lp_extreme(C, 0, 1.0, [1, 2, 3], [0.0, 0.0, 0.0], bounds, umax)
+    t_avail = t_trim if t_trim is not None else 0.0
+    f_lo, f_hi = sc.limits.thrust_N
+    # hover through the mixer (eq. 20): the speeds the pseudo-inverse commands at hover
+    from .allocation import mixer_matrix
+
+    M = mixer_matrix(C, tuple(sorted(failed)))
+    U_h = M @ np.array([W, 0.0, 0.0, 0.0])
+    act = np.array([k not in failed for k in range(af.n_rotors)])
+    w_h = np.sqrt(np.clip(U_h[act], 0.0, None))
+    w_hover = float(w_h.max())
+    hover_inside = bool(np.all(U_h[act] >= af.speed_min_rad_s**2 - 1e-9)
+                        and np.all(U_h[act] <= umax * (1 + 1e-12)))
+    headroom = t_avail - W
+    d = {
+        "n_rotors": af.n_rotors, "n_active": n_act, "mass_kg": af.mass_kg, "weight_N": W,
+        "rotor_thrust_N": t_rotor, "trim_thrust_N": t_avail, "thrust_to_weight": t_rotor / W,
+        "F_Tmin_N": f_lo, "F_Tmax_N": f_hi,
+        "hover_speed_rad_s": w_hover, "hover_speed_rpm": _rpm(w_hover),
+        "hover_speed_pct_max": 100.0 * w_hover / af.speed_max_rad_s,
+        "hover_thrust_pct_max": 100.0 * W / t_avail if t_avail > 0 else math.inf,
+        "headroom_N": headroom, "headroom_pct_weight": 100.0 * headroom / W,
+        "speed_max_rpm": sc.airframe.speed_max_rpm, "speed_min_rpm": sc.airframe.speed_min_rpm,
+        "hover_inside_limits": hover_inside,
+    }
+    data["thrust"] = d
+    tw = t_rotor / W
+    num = {k: d[k] for k in ("rotor_thrust_N", "trim_thrust_N", "thrust_to_weight", "weight_N",
+                             "hover_speed_rpm", "hover_speed_pct_max", "headroom_N",
+                             "headroom_pct_weight")}
+    trimmed = abs(t_avail - t_rotor) > 1e-6 * t_rotor
+    head = f"rotor-limited thrust {t_rotor:.1f} N (T/W {tw:.2f})"
+    if trimmed:
+        head += f", {t_avail:.1f} N (T/W {t_avail / W:.2f}) with zero moments"
+    if t_avail < W:
+        findings.append(Finding(
+            "blocking", "thrust/weight",
+            f"{head} < weight {W:.1f} N at {sc.airframe.speed_max_rpm:g} RPM: the vehicle "
+            "cannot hover", num))
+    elif not hover_inside:
+        findings.append(Finding(
+            "blocking", "thrust/weight",
+            f"{head}, but the pseudo-inverse mixer (eq. 20) commands rotor speeds outside "
+            f"{sc.airframe.speed_min_rpm:g}..{sc.airframe.speed_max_rpm:g} RPM at hover: eq. 22 "
+            "clips them and the vehicle cannot hover level", num))
+    else:
+        sev = "warning" if headroom / W < HEADROOM_WARN else "ok"
+        tail = (f"< {HEADROOM_WARN:.0%}: little thrust left to climb, tilt and steer at once"
+                if sev == "warning" else "enough to climb, tilt and steer")
+        findings.append(Finding(
+            sev, "thrust/weight",
+            f"{head}; hover at {d['hover_speed_rpm']:.0f} RPM ({d['hover_speed_pct_max']:.1f} % "
+            f"of {sc.airframe.speed_max_rpm:g}), headroom {headroom:.1f} N "
+            f"({d['headroom_pct_weight']:.0f} % of the weight) {tail}",
+            num))
+    # eq. 25 saturation versus the rotors
+    num = {"F_Tmax_N": f_hi, "F_Tmin_N": f_lo, "rotor_thrust_N": t_avail, "weight_N": W}
+    if f_hi < W:
+        findings.append(Finding(
+            "blocking", "F_Tmax (eq. 25)",
+            f"F_Tmax {f_hi:g} N < weight {W:.1f} N: the thrust saturation of eq. 25 does not "
+            "let the vehicle hover", num))
+    elif f_lo > W:
+        findings.append(Finding(
+            "blocking", "F_Tmin (eq. 25)",
+            f"F_Tmin {f_lo:g} N > weight {W:.1f} N: eq. 25 never lets the vehicle descend",
+            num))
+    elif f_hi > t_avail:
+        findings.append(Finding(
+            "warning", "F_Tmax (eq. 25)",
+            f"rotor-limited thrust {t_avail:.1f} N (T/W {t_avail / W:.2f}) < F_Tmax {f_hi:g} N: the "
+            "thrust saturation of eq. 25 never binds; the rotors saturate first (eq. 22) and "
+            "clipping them also distorts the moments", num))
+    else:
+        findings.append(Finding(
+            "ok", "F_Tmax (eq. 25)",
+            f"F_Tmax {f_hi:g} N <= rotor-limited thrust {t_avail:.1f} N: eq. 25 caps the "
+            "collective before the rotors saturate", num))
+    return t_avail, bounds, umax
+
+
+def _moment_findings(sc, data, findings, bounds, umax):
+    af = sc.airframe.airframe
+    W = af.weight_N
+    C = np.asarray(af.effectiveness, dtype=float)
+    lim = sc.limits
+    axes = (("roll", 1, "u_phi", lim.u_phi_Nm), ("pitch", 2, "u_theta", lim.u_theta_Nm),
+            ("yaw", 3, "u_psi", lim.u_psi_Nm))
+    out = {}
+    from .allocation import allocate_detailed
+
+    failed = tuple(k - 1 for k in sc.airframe.failed_rotors)
+    for name, row, uname, (umin, umax_t) in axes:
+        others = [r for r in (1, 2, 3) if r != row]
+        fixed = [0, *others]
+        vals = [W, 0.0, 0.0]
+        pos, _ = _lp_extreme(C, row, 1.0, fixed, vals, bounds, umax)
+        neg, _ = _lp_extreme(C, row, -1.0, fixed, vals, bounds, umax)
+        pos = pos if pos is not None else 0.0
+        neg = -neg if neg is not None else 0.0  # as a signed (negative) moment
+        # what the mixer (eq. 20-22) makes of a demand at the Table-4 limit
+        tau = np.zeros(3)
+        tau[row - 1] = umax_t
+        ach = allocate_detailed(af, W, tau, sc.allocation.mode, failed).achieved
+        entry = {
+            "capability_pos_Nm": pos, "capability_neg_Nm": neg,
+            "limit_min_Nm": umin, "limit_max_Nm": umax_t,
+            "demand_at_limit_achieved": {
+                "thrust_N": float(ach[0]), "roll_Nm": float(ach[1]),
+                "pitch_Nm": float(ach[2]), "yaw_Nm": float(ach[3]),
+            },
+        }
+        out[name] = entry
+        cap = min(pos, -neg)
+        lim_abs = max(umax_t, -umin)
+        over = max(umax_t / pos if pos > 0 else math.inf, -umin / -neg if neg < 0 else math.inf)
+        entry["ratio_limit_to_capability"] = over
+        num = {"capability_pos_Nm": pos, "capability_neg_Nm": neg, "limit_min_Nm": umin,
+               "limit_max_Nm": umax_t, "ratio": over,
+               "achieved_at_limit_Nm": float(ach[row]), "thrust_at_limit_N": float(ach[0])}
+        if cap <= 0.0:
+            findings.append(Finding(
+                "blocking", f"moment {name}",
+                f"{name}: no {name} moment is available at hover: the rotors cannot hold hover "
+                f"thrust {W:.1f} N with the other moments zero", num))
+        elif over > 1.0 + 1e-9:
+            findings.append(Finding(
+                "warning", f"moment {name}",
+                f"{name}: Table-4 |{uname}| <= {lim_abs:g} N m but the rotors give at most "
+                f"{pos:+.2f}/{neg:+.2f} N m at hover thrust ({over:.1f}x): eq. 27 never binds; "
+                f"a {umax_t:g} N m demand clips rotors (eq. 22), giving {ach[row]:.2f} N m and "
+                f"thrust {ach[0]:.1f} N instead of {W:.1f} N", num))
+        else:
+            findings.append(Finding(
+                "ok", f"moment {name}",
+                f"{name}: Table-4 |{uname}| <= {lim_abs:g} N m is within the "
+                f"{pos:+.2f}/{neg:+.2f} N m the rotors give at hover thrust: eq. 27 binds "
+                "before the rotors saturate", num))
+    data["moments"] = out
+
+
+def _tilt_findings(sc, data, findings, t_avail):
+    af = sc.airframe.airframe
+    W = af.weight_N
+    lim = sc.limits
+    phi_m = max(abs(lim.phi_d_rad[0]), abs(lim.phi_d_rad[1]))
+    th_m = max(abs(lim.theta_d_rad[0]), abs(lim.theta_d_rad[1]))
+    t_eff = min(t_avail, lim.thrust_N[1])
+    hold = math.acos(min(1.0, W / t_eff)) if t_eff > 0 else 0.0
+    cc = math.cos(phi_m) * math.cos(th_m)
+    combined = math.acos(cc)
+    f_worst = W / cc  # eq. 23 with u_z = 0
+    margin = (t_eff - f_worst) / f_worst
+    a_up = t_eff * cc / af.mass_kg - af.gravity_m_s2
+    d = {
+        "phi_d_max_rad": phi_m, "theta_d_max_rad": th_m,
+        "phi_d_max_deg": math.degrees(phi_m), "theta_d_max_deg": math.degrees(th_m),
+        "combined_tilt_deg": math.degrees(combined), "hold_tilt_deg": math.degrees(hold),
+        "F_Tc_worst_N": f_worst, "thrust_available_N": t_eff, "margin_pct": 100.0 * margin,
+        "climb_accel_at_worst_tilt_m_s2": a_up,
+    }
+    data["tilt"] = d
+    hold_txt = (f"rotors hold altitude up to {d['hold_tilt_deg']:.1f} deg tilt (acos(m g/T_max))"
+                if t_eff > W else f"rotors cannot hold altitude even level ({t_eff:.1f} N < m g)")
+    msg = (f"{hold_txt}; "
+           f"phi_d/theta_d limits {d['phi_d_max_deg']:.1f}/{d['theta_d_max_deg']:.1f} deg "
+           f"combine to {d['combined_tilt_deg']:.1f} deg where eq. 23 asks F_Tc {f_worst:.1f} N "
+           f"of {t_eff:.1f} N")
+    if f_worst > t_eff:
+        sev = "blocking"
+        msg += (f": at the tilt limits altitude cannot be held (short by {f_worst - t_eff:.1f} N),"
+                " the vehicle sinks while it accelerates")
+    elif margin < TILT_MARGIN_WARN:
+        sev = "warning"
+        msg += (f": only {100 * margin:.0f} % left, {a_up:.1f} m/s^2 of climb authority at the "
+                "tilt limits (and less moment authority)")
+    else:
+        sev = "ok"
+        msg += f": {100 * margin:.0f} % left, {a_up:.1f} m/s^2 of climb authority"
+    findings.append(Finding(sev, "tilt (eq. 23)", msg, dict(d)))
+
+
+# --------------------------------------------------------------------------------------------
+# Items 4-5: linear stability and its ts dependence
+# --------------------------------------------------------------------------------------------
+
+
+def _loop_setup(sc):
+    """For each loop: gains spec, plant description, and the analysis function."""
+    af = sc.airframe.airframe
+    Jinv = np.asarray(af.inertia_inv, dtype=float)
+    J = [1.0 / Jinv[i, i] for i in range(3)]
+    lag = af.motor_time_constant_s
+    g = af.gravity_m_s2
+    G = sc.gains
+    setup = {}
+    for loop, b, desc in (("phi", 1.0 / J[0], f"1/({J[0]:.3g} s^2)"),
+                          ("theta", 1.0 / J[1], f"1/({J[1]:.3g} s^2)"),
+                          ("psi", 1.0 / J[2], f"1/({J[2]:.3g} s^2)"),
+                          ("z", 1.0, "1/s^2 (u_z is an acceleration)")):
+        setup[loop] = {"spec": getattr(G, loop), "kind": "single", "b": b, "plant": desc}
+    for loop, att, j in (("x", "theta", J[1]), ("y", "phi", J[0])):
+        aspec = getattr(G, att)
+        setup[loop] = {
+            "spec": getattr(G, loop), "kind": "nav", "att": att, "att_spec": aspec,
+            "b_att": 1.0 / j, "g": g, "plant": f"g/s^2 through the closed {att} loop",
+        }
+    return setup, lag
+
+
+def _run_regime(entry, regime, lag, ts):
+    spec = entry["spec"]
+    pid = (float(spec.kp), float(spec.ki), float(spec.kd))
+    if entry["kind"] == "single":
+        return _analyse_single(pid, regime, entry["b"], lag, ts)
+    a = entry["att_spec"]
+    apid = (float(a.kp), float(a.ki), float(a.kd))
+    areg = _attitude_pairing(a, regime[0])
+    return _analyse_nav(pid, regime, apid, areg, entry["b_att"], entry["g"], lag, ts)
+
+
+def _routh_hint(entry, gain):
+    """Continuous limit (ts -> 0, ideal inner loop) of an absolute regime on b/s^2:
+    ``s^3 + G b kd s^2 + G b kp s + G b ki`` is stable iff ``G b kp kd > ki``."""
+    spec = entry["spec"]
+    b = entry["b"] if entry["kind"] == "single" else entry["g"]
+    lhs = gain * b * spec.kp * spec.kd
+    return lhs, float(spec.ki)
+
+
+def _describe_pole(res):
+    r = res["max_re_s"]
+    if not math.isfinite(r):
+        return f"max |z| {res['max_abs_pole']:.5f}"
+    if res["stable"]:
+        return f"max |z| {res['max_abs_pole']:.5f} (slowest mode {-1.0 / r:.3g} s)"
+    return f"max |z| {res['max_abs_pole']:.5f} (errors grow e-fold every {1.0 / r:.3g} s)"
+
+
+def _linear_findings(sc, data, findings, ts):
+    setup, lag = _loop_setup(sc)
+    lin = {}
+    for loop in _LOOPS:
+        e = setup[loop]
+        spec = e["spec"]
+        regs = {}
+        for reg in controller_regimes(spec):
+            res = _run_regime(e, reg, lag, ts)
+            regs[reg[0]] = ({"gain": reg[1], "incremental": reg[2], "note": "gain 0: no feedback"}
+                            if res is None else {"gain": reg[1], "incremental": reg[2], **res})
+        lin[loop] = {
+            "controller": spec.type, "kp": spec.kp, "ki": spec.ki, "kd": spec.kd,
+            "plant": e["plant"], "regimes": regs,
+        }
+        if e["kind"] == "nav":
+            lin[loop]["attitude_loop"] = e["att"]
+            lin[loop]["attitude_regime"] = {
+                r: _attitude_pairing(e["att_spec"], r)[0] for r in regs}
+            for r in regs:
+                regs[r]["attitude_regime"] = lin[loop]["attitude_regime"][r]
+        label = _LOOP_LABEL[loop]
+        # near-equilibrium regimes: one finding each
+        for rname in [r for r in regs if r in NEAR_EQUILIBRIUM]:
+            res = regs[rname]
+            if "stable" not in res:
+                continue
+            what = "PID" if rname in ("pid", "base") else f"rule-5 regime (k5 {res['gain']:g})"
+            if rname == "base":
+                what = "base PID (the PID alone)"
+            plant = e["plant"]
+            inner_note = ""
+            if e["kind"] == "nav":
+                areg = _attitude_pairing(e["att_spec"], rname)
+                plant += f" ({e['att']} {areg[0]} regime)"
+                inner = _run_regime(setup[e["att"]], areg, lag, ts)
+                if inner is not None and not inner["stable"]:
+                    inner_note = f" (its inner {e['att']} {areg[0]} loop is unstable)"
+            head = (f"{loop} ({label}) {what} kp {spec.kp:g} ki {spec.ki:g} kd {spec.kd:g} on "
+                    f"{plant} at ts {_fmt_ts(ts)}")
+            marg = _fmt_margins(res)
+            num = {k: res[k] for k in ("stable", "max_abs_pole", "max_re_s", "gm_db", "gm_up_db",
+                                       "gm_low_db", "pm_deg")}
+            num.update(loop=loop, regime=rname, ts_s=ts)
+            if res["stable"]:
+                sev = "ok"
+                msg = f"{head}: stable, {_describe_pole(res)}, {marg}"
+            else:
+                sev = "blocking"
+                lhs, ki = _routh_hint(e, res["gain"])
+                hint = ""
+                if lhs < ki:
+                    k = "" if res["gain"] == 1.0 else f"{res['gain']:g} "
+                    if e["kind"] == "nav":
+                        hint = (f"; even in continuous time with a perfect attitude loop "
+                                f"({loop}'' = g u_{loop}) it needs {k}g kp kd > ki: {lhs:.3g} < {ki:g}")
+                    else:
+                        hint = (f"; even in continuous time it needs {k}kp kd/J > ki: "
+                                f"{lhs:.3g} < {ki:g}")
+                num.update(routh_lhs=lhs, routh_ki=ki)
+                msg = (f"{head}: UNSTABLE{inner_note}, {_describe_pole(res)}, {marg}: near "
+                       f"equilibrium this loop diverges{hint}")
+            findings.append(Finding(sev, f"linear {loop} {rname}", msg, num))
+        # the other regimes: one summary line
+        others = {r: v for r, v in regs.items() if r not in NEAR_EQUILIBRIUM and "stable" in v}
+        if others:
+            bad = [r for r, v in others.items() if not v["stable"]]
+            num = {"unstable": bad, "stable": [r for r in others if r not in bad],
+                   "max_abs_pole": {r: v["max_abs_pole"] for r, v in others.items()}, "ts_s": ts}
+            if bad:
+                worst = max(bad, key=lambda r: others[r]["max_abs_pole"])
+                msg = (f"{loop} ({label}) at ts {_fmt_ts(ts)}: regimes {', '.join(bad)} unstable "
+                       f"as linear controllers (worst {worst}: {_describe_pole(others[worst])}); "
+                       "while one acts the error grows -- a switched controller can be unstable "
+                       "even if each regime is stable, and vice versa")
+                findings.append(Finding("warning", f"linear {loop} regimes", msg, num))
+            else:
+                msg = (f"{loop} ({label}) at ts {_fmt_ts(ts)}: all {len(others)} other Expert "
+                       "regimes are stable as linear controllers (switching between them can "
+                       "still destabilise)")
+                findings.append(Finding("ok", f"linear {loop} regimes", msg, num))
+    data["linear"] = lin
+    data["nav_attitude_regime"] = {
+        loop: {r: f"{setup[loop]['att']}:{a}" for r, a in lin[loop]["attitude_regime"].items()}
+        for loop in ("x", "y")}
+    return setup, lag
+
+
+def _ts_ranges(entries):
+    """'stable for every ts' / 'unstable for every ts' / 'stable up to 5 ms, unstable from 10 ms'."""
+    st = [(e["ts"], e["stable"]) for e in entries if e["stable"] is not None]
+    if not st:
+        return "no feedback", "none"
+    ok = [t for t, s in st if s]
+    bad = [t for t, s in st if not s]
+    if not bad:
+        return "stable for every ts", "stable"
+    if not ok:
+        return "unstable for every ts", "unstable"
+    if max(ok) < min(bad):
+        return f"stable up to {_fmt_ts(max(ok))}, unstable from {_fmt_ts(min(bad))}", "mixed"
+    return (f"stable at {', '.join(_fmt_ts(t) for t in ok)}; unstable at "
+            f"{', '.join(_fmt_ts(t) for t in bad)}", "mixed")
+
+
+def _sweep_findings(sc, data, findings, setup, lag, ts_values, ts_nom):
+    sweep = {}
+    for loop in _LOOPS:
+        e = setup[loop]
+        sweep[loop] = {}
+        for reg in controller_regimes(e["spec"]):
+            rows = []
+            for ts in ts_values:
+                res = _run_regime(e, reg, lag, ts)
+                if res is None:
+                    rows.append({"ts": ts, "stable": None, "max_abs_pole": None, "gm_db": None,
+                                 "pm_deg": None})
+                else:
+                    rows.append({"ts": ts, "stable": res["stable"],
+                                 "max_abs_pole": res["max_abs_pole"], "gm_db": res["gm_db"],
+                                 "pm_deg": res["pm_deg"]})
+            sweep[loop][reg[0]] = rows
+        parts, sev = [], "ok"
+        verdicts = {}
+        for rname, rows in sweep[loop].items():
+            text, kind = _ts_ranges(rows)
+            verdicts[rname] = kind
+            if rname in NEAR_EQUILIBRIUM and kind != "stable":
+                sev = "warning"
+        # group regimes with the same verdict text to keep one line
+        groups: dict[str, list[str]] = {}
+        for rname, rows in sweep[loop].items():
+            groups.setdefault(_ts_ranges(rows)[0], []).append(rname)
+        for text, names in groups.items():
+            parts.append(f"{'/'.join(names)} {text}")
+        gains = {r[0]: r[1] for r in controller_regimes(e["spec"])}
+        inc_bad = [r for r in ("rule2-strong", "rule2-weak", "rule4-strong", "rule4-weak")
+                   if verdicts.get(r) == "unstable"]
+        if inc_bad:
+            kname = {"rule2-strong": "k1", "rule2-weak": "k2", "rule4-strong": "k3",
+                     "rule4-weak": "k4"}[inc_bad[0]]
+            parts.append(
+                f"in rules 2/4 u grows by k P each sample, an integrator whose rate {kname}/ts = "
+                f"{_fmt_rate(gains[inc_bad[0]] / ts_nom)} 1/s at {_fmt_ts(ts_nom)}")
+        lo, hi = min(ts_values), max(ts_values)
+        msg = (f"{loop} ({_LOOP_LABEL[loop]}) over ts {_fmt_ts(lo)}..{_fmt_ts(hi)}: "
+               + "; ".join(parts))
+        findings.append(Finding(sev, f"ts sweep {loop}", msg,
+                                {"verdicts": verdicts, "ts_values": list(ts_values)}))
+    data["ts_sweep"] = sweep
+
+
+# --------------------------------------------------------------------------------------------
+# Entry point
+# --------------------------------------------------------------------------------------------
+
+
+def run_check(scenario, ts_values=DEFAULT_TS_VALUES) -> CheckReport:
+    """Check a scenario without simulating it (items 1-6 of the module docstring).
+
+    Parameters
+    ----------
+    scenario : octopid.scenario.Scenario
+        From :func:`octopid.load_scenario`.
+    ts_values : sequence of float, optional
+        Sample times (s) of the ts sweep (item 5); the scenario's own ``timing.ts_s`` is
+        used for item 4.
+
+    Returns
+    -------
+    CheckReport
+    """
+    ts_values = tuple(sorted(float(t) for t in ts_values))
+    if not ts_values or any(not (math.isfinite(t) and t > 0.0) for t in ts_values):
+        raise ValueError(f"ts_values: got {ts_values!r}; expected sample times > 0 s")
+    ts = float(scenario.timing.ts_s)
+    findings: list[Finding] = []
+    data: dict = {"scenario": scenario.name, "ts_s": ts, "ts_values": list(ts_values),
+                  "allocation": scenario.allocation.mode}
+    t_avail, bounds, umax = _thrust_findings(scenario, data, findings)
+    _moment_findings(scenario, data, findings, bounds, umax)
+    _tilt_findings(scenario, data, findings, t_avail)
+    setup, lag = _linear_findings(scenario, data, findings, ts)
+    _sweep_findings(scenario, data, findings, setup, lag, ts_values, ts)
+    data["linear_model"] = {
+        "psi_rad": 0.0, "motor_time_constant_s": lag,
+        "navigation": "exact ZOH of moment -> (angle, position) with the attitude loop "
+                      "closed in discrete time; u_x, u_y are angles in rad (eq. 29)",
+        "near_equilibrium_regimes": list(NEAR_EQUILIBRIUM),
+    }
+    blocking = [f for f in findings if f.severity == "blocking"]
+    warns = [f for f in findings if f.severity == "warning"]
+    if blocking:
+        sev = "blocking"
+        msg = (f"{len(blocking)} blocking ({', '.join(f.topic for f in blocking)}); "
+               f"{len(warns)} warnings: do not expect this scenario to fly as configured")
+    elif warns:
+        sev = "warning"
+        msg = (f"no blocking finding; {len(warns)} warnings ({', '.join(f.topic for f in warns)}):"
+               " expected to fly, with reduced margins")
+    else:
+        sev = "ok"
+        msg = "no blocking finding and no warning: thrust, moments, tilt and linear loops are fine"
+    findings.append(Finding(sev, "verdict", msg, {
+        "blocking": [f.topic for f in blocking], "warnings": [f.topic for f in warns]}))
+    return CheckReport(scenario_name=scenario.name, findings=findings, data=data)
