@@ -104,6 +104,47 @@ def build_parser() -> argparse.ArgumentParser:
                    help="override a scenario value (as for run)")
     c.add_argument("--json", type=Path, default=None, metavar="FILE",
                    help="also write the full report (every number) as JSON")
+
+    rp = sub.add_parser(
+        "reproduce",
+        help="the paper's claims against our runs, the unknowns swept, expert vs classic",
+        description=(
+            "Fly the paper preset (Tables 1-4 verbatim) and, when present, the tuned presets; "
+            "measure every quantitative claim of Sec. 5.2 / Figs. 4-10; sweep the unknowns "
+            "the paper leaves open (ts, helix frequency, climb, initial position); map the "
+            "tuned preset's envelope with both mixers; compare expert and classic PIDs on a "
+            "helix, a step, waypoints and a hover offset.  Writes reproduction.md, "
+            "reproduction.json and the figures to --out."
+        ),
+    )
+    rp.add_argument("--out", type=Path, default=Path("out") / "reproduce", metavar="DIR")
+    rp.add_argument("--update-doc", type=Path, default=None, metavar="FILE",
+                    help="also replace the generated section of FILE (e.g. docs/reproduction.md)")
+
+    t = sub.add_parser(
+        "tune",
+        help="tune the gains by differential evolution on a multi-scenario objective",
+        description=(
+            "Search the navigation, altitude and attitude gains (log scale) with scipy's "
+            "differential evolution, keeping the base scenario's airframe, limits and rule "
+            "structure.  The objective sums, over four training flights (helix r 3 m, a "
+            "faster helix r 2 m, a 1 m step, hover from an offset), the time-weighted mean "
+            "3D error ITAE/(T^2/2) plus penalties for rotor saturation, rotor-command "
+            "chatter and divergence (see octopid/tune.py).  Deterministic for a seed.  "
+            "Writes a preset TOML (extends the base) and a JSON log."
+        ),
+    )
+    t.add_argument("--space", default="expert", help="expert (18 parameters) or classic (9)")
+    t.add_argument("--base", default="paper", help="scenario to start from (default paper)")
+    t.add_argument("--seed", type=int, default=0)
+    t.add_argument("--generations", type=_positive_int, default=25,
+                   help="differential-evolution generations after the initial one (default 25)")
+    t.add_argument("--workers", type=_positive_int, default=2, help="processes (default 2)")
+    t.add_argument("--allocation", choices=("clip", "prioritized"), default="clip",
+                   help="mixer used while tuning (default clip, the paper's)")
+    t.add_argument("--name", default=None, help="preset name (default <base>-tuned)")
+    t.add_argument("--out", type=Path, default=None, metavar="FILE",
+                   help="where to write the preset (default out/tune/<name>.toml)")
     return p
 
 
@@ -271,7 +312,59 @@ def _cmd_check(args) -> int:
     return 1 if report.blocking else 0
 
 
-COMMANDS = {"run": _cmd_run, "presets": _cmd_presets, "check": _cmd_check}
+def _cmd_tune(args) -> int:
+    from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+    from .output import atomic_write, write_json
+    from .tune import SPACES, to_toml, tune
+
+    if args.space not in SPACES:
+        raise ValueError(f"--space: got {args.space!r}; expected one of {', '.join(SPACES)}")
+    con = _console()
+    with Progress(TextColumn("tune {task.fields[space]}"), BarColumn(), MofNCompleteColumn(),
+                  TextColumn("best objective {task.fields[best]}"), TimeElapsedColumn(),
+                  console=con) as bar:
+        task = bar.add_task("tune", total=args.generations, space=args.space, best="-")
+
+        def progress(gen, best):
+            bar.update(task, completed=min(gen, args.generations), best=f"{best:.5f}")
+
+        res = tune(args.space, base=args.base, seed=args.seed, maxiter=args.generations,
+                   workers=args.workers, allocation=args.allocation, progress=progress)
+    name = args.name or f"{args.base}-tuned" + ("" if args.space == "expert" else "-classic")
+    command = (f"octopid tune --space {args.space} --base {args.base} --seed {args.seed} "
+               f"--generations {args.generations} --allocation {args.allocation}")
+    desc = (f"The paper's airframe, limits and rule structure with gains tuned by octopid tune "
+            f"(space {args.space}, seed {args.seed})")
+    out = args.out if args.out is not None else Path("out") / "tune" / f"{name}.toml"
+    with atomic_write(out) as fh:
+        fh.write(to_toml(res, name, desc, command))
+    write_json(out.with_suffix(".json"), {
+        "space": res.space, "base": res.base, "seed": res.seed, "objective": res.cost,
+        "per_scenario": res.costs, "evaluations": res.evaluations, "wall_s": res.wall_s,
+        "history": res.history, "x_log10": res.x, "gains": res.gains, "command": command})
+    con.print(f"objective {res.cost:.5f} ({', '.join(f'{k} {v:.4f}' for k, v in res.costs.items())})"
+              f" after {res.evaluations} evaluations in {res.wall_s:.0f} s")
+    con.print(f"wrote {out} (fly it with: octopid run {out})")
+    return 0
+
+
+def _cmd_reproduce(args) -> int:
+    from .report import reproduce, update_doc
+
+    con = _console()
+    t0 = time.perf_counter()
+    with con.status("reproducing") as status:
+        md = reproduce(args.out, progress=lambda msg: status.update(msg))
+    if args.update_doc is not None:
+        update_doc(args.update_doc, md)
+        con.print(f"updated the generated section of {args.update_doc}")
+    con.print(f"wrote {md} and its figures in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
+COMMANDS = {"run": _cmd_run, "presets": _cmd_presets, "check": _cmd_check, "tune": _cmd_tune,
+            "reproduce": _cmd_reproduce}
 
 
 def main(argv=None) -> int:

@@ -464,6 +464,7 @@ class Scenario(_Model):
             "duration_s": self.timing.duration_s,
             "allocation": self.allocation.mode,
             "trajectory": self.trajectory.kind,
+            "trajectory_center_m": list(getattr(self.trajectory, "center_m", [0.0, 0.0])),
             "controllers": {a: getattr(self.gains, a).type for a in AXES},
         }
         return CompiledScenario(

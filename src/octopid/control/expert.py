@@ -46,7 +46,7 @@ from .pid import _check_ts, _clip, _commit, _measurement, _pid_parts, _pushes_in
 __all__ = ["ExpertPID"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _sign(x):
     """-1, 0 or 1; sign products avoid the underflow of ``e*de`` for tiny values."""
     if x > 0.0:
@@ -56,7 +56,7 @@ def _sign(x):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _expert_rules(par, e, de, de1, uprev):
     """Select the rule of Algorithm 1 that sets ``u(t)``.
 

@@ -38,7 +38,7 @@ from .axis import (
 __all__ = ["PID"]
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _clip(u, lo, hi):
     """Saturate ``u`` to ``[lo, hi]`` (paper eq. 22, 27); NaN passes through."""
     if u < lo:
@@ -48,7 +48,7 @@ def _clip(u, lo, hi):
     return u
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pid_parts(par, st, e, y, ts):
     """Common pieces of the PID term ``P = kp e + kd de/ts + ki e_i`` (eq. 11-17, 24).
 
@@ -81,7 +81,7 @@ def _pid_parts(par, st, e, y, ts):
     return pd, de, ei_old, ei_new
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _pushes_into_limit(par, u, e):
     """Conditional integration test (``par[AW] == 2``).
 
@@ -97,7 +97,7 @@ def _pushes_into_limit(par, u, e):
     return (u >= par[UMAX] and e > 0.0) or (u <= par[UMIN] and e < 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, inline="always")
 def _commit(st, e, y, ei, u, rule, tier):
     """Shift the error history and store ``e_i``, the saturated ``u`` and the diagnostics."""
     st[E2] = st[E1]

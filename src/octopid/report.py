@@ -1,0 +1,420 @@
+"""``octopid reproduce``: the paper's claims against our runs, the unknowns swept, and the
+expert-versus-classic comparison, written as ``reproduction.md`` with its figures.
+
+Everything here is computed from simulations run by this module; nothing is typed in
+except the paper's own numbers (``CLAIMS``).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from .metrics import compute_metrics
+from .output import atomic_write, write_json
+from .result import Result
+from .scenario import Scenario, load_scenario, preset_names
+from .sim import simulate
+
+__all__ = ["CLAIMS", "claim_values", "reproduce", "compare", "sweep", "sweep_cases", "envelope",
+           "update_doc"]
+
+_DEG = 180.0 / math.pi
+BEGIN = "<!-- BEGIN GENERATED: octopid reproduce -->"
+END = "<!-- END GENERATED -->"
+
+
+# --------------------------------------------------------------------------------------------
+# The paper's quantitative claims (Sec. 5.2, Figs. 4-10) and how we measure each one
+# --------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Claim:
+    key: str
+    text: str  # the paper's claim, as printed
+    paper: float | None  # its number (None: qualitative)
+    unit: str
+    tol: float  # |ours - paper| <= tol counts as reproduced
+    t_needed: float  # the run must reach this time for the claim to be measurable
+    how: str  # how we measure it
+
+
+CLAIMS = (
+    Claim("hover_thrust", "after the stabilisation the total thrust is 78.5 N", 78.5, "N",
+          1.0, 20.0, "median F_Tc (saturated) over the last 10 s"),
+    Claim("initial_thrust", "the total thrust goes to 102 N at the beginning", 102.0, "N",
+          5.0, 2.0, "max F_Tc (saturated) over the first 2 s"),
+    Claim("max_thrust", "the maximum total thrust the octocopter can perform is 156 N, "
+          "double the hover force", 156.0, "N", 5.0, 0.0,
+          "rotor-limited thrust n c_T w_max^2 (Table 1, Table 4)"),
+    Claim("phi_peak", "phi: negative peak of -0.49 deg at 0.2 s", -0.49, "deg", 0.15, 2.0,
+          "min phi over the first 2 s"),
+    Claim("phi_peak_time", "phi: the peak is at 0.2 s", 0.2, "s", 0.1, 2.0,
+          "time of min phi over the first 2 s"),
+    Claim("phi_amplitude", "phi: amplitude of +-0.2 deg while circling", 0.2, "deg", 0.1,
+          20.0, "max |phi| after 10 s"),
+    Claim("theta_min", "theta: negative peak of -11 deg", -11.0, "deg", 2.0, 2.0,
+          "min theta over the run"),
+    Claim("theta_max", "theta: positive peak of 8 deg", 8.0, "deg", 2.0, 2.0,
+          "max theta over the run"),
+    Claim("theta_amplitude", "theta: amplitude of +-0.27 deg while circling", 0.27, "deg",
+          0.1, 20.0, "max |theta| after 10 s"),
+    Claim("psi_peak", "psi: negative peak of -0.7 deg at 0.6 s", -0.7, "deg", 0.2, 2.0,
+          "min psi over the first 2 s"),
+    Claim("psi_peak_time", "psi: the peak is at 0.6 s", 0.6, "s", 0.2, 2.0,
+          "time of min psi over the first 2 s"),
+    Claim("no_tilt_saturation", "the saturators phi_d^Sat, theta_d^Sat do not act (slow helix)",
+          0.0, "% of time", 1.0, 20.0, "share of steps with phi_d or theta_d saturated"),
+    Claim("outside_cylinder", "the helix is tracked with a minimal deviation, outside the "
+          "cylinder", None, "m", 0.0, 20.0,
+          "mean of (actual radius - reference radius) after 10 s (> 0: outside) and 3D RMS"),
+    Claim("z_ascending", "z is constantly ascending", None, "", 0.0, 20.0,
+          "share of steps after 1 s with v_z > 0"),
+)
+
+
+def _window(r: Result, t0: float, t1: float):
+    m = (r.t >= t0) & (r.t <= t1)
+    return m if np.any(m) else None
+
+
+def claim_values(r: Result) -> dict[str, float | None]:
+    """Our value for each claim on a run (None when the run ends before it is measurable)."""
+    t_end = float(r.t[-1])
+    meta = r.meta
+    out: dict[str, float | None] = {}
+    ok = {c.key: (t_end >= c.t_needed) for c in CLAIMS}
+    w2 = _window(r, 0.0, 2.0)
+    late = _window(r, 10.0, math.inf)
+    if ok["hover_thrust"]:
+        out["hover_thrust"] = float(np.median(r.thrust_sat[r.t >= t_end - 10.0]))
+    if ok["initial_thrust"] and w2 is not None:
+        out["initial_thrust"] = float(np.max(r.thrust_sat[w2]))
+    out["max_thrust"] = float(meta["rotor_thrust_max_N"])
+    if ok["phi_peak"] and w2 is not None:
+        i = int(np.argmin(r.state[w2, 6]))
+        out["phi_peak"] = float(r.state[w2, 6][i] * _DEG)
+        out["phi_peak_time"] = float(r.t[w2][i])
+    if ok["psi_peak"] and w2 is not None:
+        i = int(np.argmin(r.state[w2, 8]))
+        out["psi_peak"] = float(r.state[w2, 8][i] * _DEG)
+        out["psi_peak_time"] = float(r.t[w2][i])
+    if ok["theta_min"]:
+        out["theta_min"] = float(np.min(r.state[:, 7]) * _DEG)
+        out["theta_max"] = float(np.max(r.state[:, 7]) * _DEG)
+    if ok["phi_amplitude"] and late is not None:
+        out["phi_amplitude"] = float(np.max(np.abs(r.state[late, 6])) * _DEG)
+        out["theta_amplitude"] = float(np.max(np.abs(r.state[late, 7])) * _DEG)
+        out["no_tilt_saturation"] = float(np.mean((r.sat & 32) != 0) * 100.0)
+        c = np.array(meta.get("trajectory_center_m", (0.0, 0.0)))
+        rad = np.hypot(r.state[late, 0] - c[0], r.state[late, 1] - c[1])
+        rad_ref = np.hypot(r.ref[late, 0] - c[0], r.ref[late, 1] - c[1])
+        out["outside_cylinder"] = float(np.mean(rad - rad_ref))
+        out["rms_3d_after_10s"] = float(np.sqrt(np.mean(np.sum(
+            (r.ref[late, :3] - r.state[late, :3]) ** 2, axis=1))))
+    if ok["z_ascending"]:
+        m = r.t >= 1.0
+        out["z_ascending"] = float(np.mean(r.state[m, 5] > 0.0) * 100.0)
+    return out
+
+
+def _verdict(c: Claim, v: dict, r: Result) -> str:
+    val = v.get(c.key)
+    if val is None:
+        if r.diverged:
+            return f"not reproduced: diverged at {r.meta['diverged_at_s']:.2f} s"
+        return "not comparable: run too short"
+    if c.key == "outside_cylinder":
+        rms = v.get("rms_3d_after_10s", math.nan)
+        return ("reproduced" if val > 0 and rms < 0.1 else
+                "not reproduced: inside the cylinder" if val <= 0 else
+                f"not reproduced: deviation {rms:.3f} m RMS is not minimal")
+    if c.key == "z_ascending":
+        return "reproduced" if val > 99.0 else f"not reproduced: v_z > 0 only {val:.1f}% of the time"
+    if abs(val - c.paper) <= c.tol:
+        return "reproduced"
+    return f"not reproduced ({val - c.paper:+.3g} {c.unit})"
+
+
+def _fmt(v, unit=""):
+    if v is None:
+        return "n/a"
+    if isinstance(v, float):
+        return f"{v:.3g}{(' ' + unit) if unit else ''}"
+    return str(v)
+
+
+# --------------------------------------------------------------------------------------------
+# Sweeps of the unknowns, the envelope of a tuned preset, expert versus classic
+# --------------------------------------------------------------------------------------------
+
+_EXPERT_AXES = ("x", "y", "z", "phi", "theta")
+
+
+def _readings() -> list[tuple[str, dict]]:
+    """Other readings of the paper that a reader could try (see docs/expert-pid.md)."""
+    clamp = {f"gains.{a}.output_limits": [-lim, lim] for a, lim in
+             (("x", math.pi / 10), ("y", math.pi / 10), ("phi", 20.0), ("theta", 20.0))}
+    clamp["gains.z.output_limits"] = [-9.81, 156.0 / 8.0 - 9.81]
+    first = {f"gains.{a}.resolution": "first" for a in _EXPERT_AXES}
+    return [
+        ("rules: first match wins (resolution = first)", first),
+        ("rule 3 grouped as e de < 0 and (de de1 > 0 or e = 0)",
+         {f"gains.{a}.rule3": "grouped" for a in _EXPERT_AXES}),
+        ("expert outputs clamped to the Table-4 saturations (no incremental wind-up)", clamp),
+        ("prioritized mixer", {"allocation.mode": "prioritized"}),
+        ("all three: first match, clamped outputs, prioritized mixer",
+         {**first, **clamp, "allocation.mode": "prioritized"}),
+    ]
+
+
+def sweep_cases() -> list[tuple[str, dict]]:
+    """One unknown changed at a time, then the alternative readings of the algorithm."""
+    cases = [(f"timing.ts_s = {v * 1e3:g} ms", {"timing.ts_s": v})
+             for v in (0.0001, 0.0005, 0.001, 0.002, 0.005, 0.01)]
+    cases += [(f"trajectory.frequency_hz = {v}", {"trajectory.frequency_hz": v})
+              for v in (0.005, 0.01, 0.02, 0.05, 0.1)]
+    cases += [(f"trajectory.climb_rate_m_s = {v}", {"trajectory.climb_rate_m_s": v})
+              for v in (0.0, 0.05, 0.1, 0.2, 0.5)]
+    cases += [("initial.position_m = [0, 0, 0] (3 m from the helix start)",
+               {"initial.position_m": [0.0, 0.0, 0.0]})]
+    return cases + _readings()
+
+
+def sweep(base: str, progress: Callable[[str], None] | None = None) -> list[dict]:
+    """Fly ``base`` for each case of :func:`sweep_cases`; the claims reproduced per case."""
+    rows = []
+    for label, ov in sweep_cases():
+        r = simulate(load_scenario(base, ov))
+        vals = claim_values(r)
+        hits = [c.key for c in CLAIMS if _verdict(c, vals, r) == "reproduced"]
+        rows.append({"case": label, "status": r.status, "t_end": float(r.t[-1]),
+                     "reproduced": hits, "rms_3d_after_10s": vals.get("rms_3d_after_10s")})
+        if progress:
+            progress(f"sweep {label}")
+    return rows
+
+
+def _scenario_set(base: str) -> dict[str, dict]:
+    """The evaluation scenarios of the comparison (on the base preset's airframe)."""
+    return {
+        "helix (paper mission)": {},
+        "step 2 m": {"trajectory": {"kind": "step", "start_m": [0.0, 0.0, 0.0],
+                                    "target_m": [2.0, 2.0, 2.0], "t_step_s": 1.0},
+                     "initial.position_m": [0.0, 0.0, 0.0], "timing.duration_s": 20.0},
+        "waypoints": {"trajectory": {"kind": "waypoints",
+                                     "points_m": [[0, 0, 3], [4, 0, 3], [4, 4, 3], [0, 4, 3],
+                                                  [0, 0, 3]],
+                                     "hold_s": 3.0, "speed_m_s": 1.0,
+                                     "start_m": [0.0, 0.0, 0.0]},
+                      "initial.position_m": [0.0, 0.0, 0.0], "timing.duration_s": 40.0},
+        "hover, 1.5 m offset": {"trajectory": {"kind": "hover", "position_m": [0.0, 0.0, 2.0]},
+                                "initial.position_m": [1.0, -1.0, 1.5],
+                                "timing.duration_s": 15.0},
+    }
+
+
+def _as_classic(sc: Scenario) -> dict:
+    """Overrides that turn every expert loop of ``sc`` into a classic PID, same kp ki kd."""
+    ov = {}
+    for axis in ("x", "y", "z", "phi", "theta", "psi"):
+        g = getattr(sc.gains, axis)
+        ov[f"gains.{axis}"] = {"type": "classic", "kp": g.kp, "ki": g.ki, "kd": g.kd}
+    return ov
+
+
+def _run_metrics(preset: str, ov: dict) -> dict:
+    sc = load_scenario(preset, ov)
+    r = simulate(sc)
+    m = compute_metrics(r)
+    e = np.linalg.norm(r.ref[:, :3] - r.state[:, :3], axis=1)
+    itae = float(np.trapezoid(r.t * e, r.t))
+    tilt = float(np.max(np.abs(r.state[:, 6:8])) * _DEG)
+    return {"status": r.status, "t_end": float(r.t[-1]), "rms_3d": m["rms_3d"],
+            "rms_3d_after_10s": m["rms_3d_after_10s"], "itae_3d": itae, "max_3d": m["max_3d"],
+            "peak_tilt_deg": tilt, "effort": m["control_effort"],
+            "rotor_sat": m["saturation"]["rotor"], "result": r}
+
+
+def compare(configs: dict[str, tuple[str, dict]], allocation: str,
+            progress: Callable[[str], None] | None = None) -> dict:
+    """Metrics of each (config -> (preset, overrides)) on each evaluation scenario."""
+    table = {}
+    for cname, (preset, cov) in configs.items():
+        for sname, sov in _scenario_set(preset).items():
+            table[(cname, sname)] = _run_metrics(preset, {**cov, **sov,
+                                                          "allocation.mode": allocation})
+            if progress:
+                progress(f"compare {cname} / {sname} / {allocation}")
+    return table
+
+
+ENVELOPE = (
+    ("helix radius 1 m", {"trajectory.radius": 1.0, "initial.position_m": [0.0, 1.0, 0.0]}),
+    ("helix radius 3 m (paper)", {}),
+    ("helix radius 5 m", {"trajectory.radius": 5.0, "initial.position_m": [0.0, 5.0, 0.0]}),
+    ("helix radius 8 m", {"trajectory.radius": 8.0, "initial.position_m": [0.0, 8.0, 0.0]}),
+    ("helix f 0.05 Hz", {"trajectory.frequency_hz": 0.05}),
+    ("helix f 0.1 Hz", {"trajectory.frequency_hz": 0.1}),
+    ("helix climb 0.5 m/s", {"trajectory.climb_rate_m_s": 0.5}),
+    ("helix from the origin (3 m initial offset)", {"initial.position_m": [0.0, 0.0, 0.0]}),
+)
+
+
+def envelope(preset: str, allocation: str) -> list[dict]:
+    rows = []
+    for label, ov in ENVELOPE:
+        m = _run_metrics(preset, {**ov, "allocation.mode": allocation})
+        m.pop("result")
+        rows.append({"case": label, **m})
+    return rows
+
+
+# --------------------------------------------------------------------------------------------
+# The report
+# --------------------------------------------------------------------------------------------
+
+
+def _md_table(header, rows) -> list[str]:
+    out = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    out += ["| " + " | ".join(str(c) for c in row) + " |" for row in rows]
+    return out
+
+
+def reproduce(out_dir, progress: Callable[[str], None] | None = None,
+              tuned: str = "paper-tuned", tuned_classic: str = "paper-tuned-classic") -> Path:
+    """Run everything and write ``out_dir/reproduction.md`` (+ figures, ``reproduction.json``).
+
+    Returns the path of the markdown file.
+    """
+    from .plots import plot_all, plot_comparison
+
+    t0 = time.perf_counter()
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    have = set(preset_names())
+    runs = {"paper": simulate(load_scenario("paper"))}
+    if tuned in have:
+        runs[tuned] = simulate(load_scenario(tuned))
+        runs[f"{tuned} (prioritized)"] = simulate(
+            load_scenario(tuned, {"allocation.mode": "prioritized"}))
+    for name, r in runs.items():
+        plot_all(r, out / name.replace(" ", "_").replace("(", "").replace(")", ""))
+        if progress:
+            progress(f"run {name}")
+    plot_comparison({k: v for k, v in runs.items() if "prioritized" not in k}, out,
+                    prefix="paper_vs_tuned")
+
+    vals = {k: claim_values(r) for k, r in runs.items()}
+    lines = [BEGIN, "", f"Generated by `octopid reproduce` (octopid, {time.strftime('%Y-%m-%d')})."
+             " Every number below comes from a simulation run by that command.", ""]
+    # 1. runs
+    lines += ["### The runs", ""]
+    rows = []
+    for k, r in runs.items():
+        m = vals[k]
+        rows.append([f"`{k}`", r.status, f"{r.t[-1]:.2f} s",
+                     _fmt(m.get("rms_3d_after_10s"), "m"), r.reason or "-"])
+    lines += _md_table(["scenario", "status", "simulated", "3D RMS after 10 s", "reason"], rows)
+    lines += ["", "Figures: `paper/fig*.png`"
+              + (f", `{tuned}/fig*.png`, `paper_vs_tuned_*.png`." if tuned in runs else "."), ""]
+    # 2. claims
+    lines += ["### The paper's claims (Sec. 5.2, Figs. 4-10)", ""]
+    header = ["claim", "paper", "how we measure it"] + [f"`{k}`" for k in runs] + \
+             [f"verdict `{k}`" for k in runs]
+    rows = []
+    for c in CLAIMS:
+        row = [c.text, _fmt(c.paper, c.unit) if c.paper is not None else "qualitative", c.how]
+        row += [_fmt(vals[k].get(c.key), c.unit) for k in runs]
+        row += [_verdict(c, vals[k], r) for k, r in runs.items()]
+        rows.append(row)
+    lines += _md_table(header, rows) + [""]
+    # 3. sweeps of the unknowns on the paper preset
+    sw = sweep("paper", progress)
+    lines += ["### The unknowns swept on the `paper` preset (one at a time)", ""]
+    rows = [[s["case"], s["status"], f"{s['t_end']:.2f} s",
+             ", ".join(s["reproduced"]) or "none"] for s in sw]
+    lines += _md_table(["choice", "status", "simulated", "claims reproduced"], rows) + [""]
+    data = {"claims": vals, "sweep_paper": sw}
+    if tuned in runs:
+        sw_t = sweep(tuned, progress)
+        lines += [f"### The same unknowns on `{tuned}`", ""]
+        rows = [[s["case"], s["status"], f"{s['t_end']:.2f} s",
+                 _fmt(s["rms_3d_after_10s"], "m"), ", ".join(s["reproduced"]) or "none"]
+                for s in sw_t]
+        lines += _md_table(["choice", "status", "simulated", "3D RMS after 10 s",
+                            "claims reproduced"], rows) + [""]
+        data["sweep_tuned"] = sw_t
+        # 4. envelope
+        lines += [f"### Envelope of `{tuned}` (target: 3D RMS < 5 cm after 10 s, no divergence)",
+                  ""]
+        env_rows = []
+        data["envelope"] = {}
+        for alloc in ("clip", "prioritized"):
+            env = envelope(tuned, alloc)
+            data["envelope"][alloc] = env
+            for e in env:
+                ok = e["status"] == "ok" and (e["rms_3d_after_10s"] or 1e9) < 0.05
+                env_rows.append([e["case"], alloc, e["status"], _fmt(e["rms_3d_after_10s"], "m"),
+                                 _fmt(e["peak_tilt_deg"], "deg"),
+                                 f"{100 * (e['rotor_sat'] or 0):.1f}%",
+                                 "yes" if ok else "no"])
+            if progress:
+                progress(f"envelope {alloc}")
+        lines += _md_table(["case", "mixer", "status", "3D RMS after 10 s", "peak tilt",
+                            "rotor at limit", "meets target"], env_rows) + [""]
+        # 5. expert versus classic
+        configs = {
+            "paper (expert, Tables 2-3)": ("paper", {}),
+            "paper gains, classic PID": ("paper", _as_classic(load_scenario("paper"))),
+            f"{tuned} (expert)": (tuned, {}),
+            f"{tuned} gains, rules off": (tuned, _as_classic(load_scenario(tuned))),
+        }
+        if tuned_classic in have:
+            configs[f"{tuned_classic} (classic, same budget)"] = (tuned_classic, {})
+        cmp_rows = []
+        data["compare"] = {}
+        for alloc in ("clip", "prioritized"):
+            tab = compare(configs, alloc, progress)
+            for (cname, sname), m in tab.items():
+                m.pop("result")
+                data["compare"][f"{cname} | {sname} | {alloc}"] = m
+                cmp_rows.append([
+                    cname, sname, alloc,
+                    m["status"] if m["status"] == "ok" else f"diverged {m['t_end']:.1f} s",
+                    _fmt(m["rms_3d"], "m"), _fmt(m["itae_3d"], "m s^2"), _fmt(m["max_3d"], "m"),
+                    _fmt(m["peak_tilt_deg"], "deg"), _fmt(m["effort"]),
+                    f"{100 * (m['rotor_sat'] or 0):.1f}%"])
+        lines += ["### Expert versus classic", "",
+                  "Same airframe, limits and evaluation flights; `rules off` keeps the tuned "
+                  "kp, ki, kd and replaces each Expert PID by the classic PID with those gains. "
+                  "Effort is the integral of sum_k (w_k - w_hover)^2 dt in rad^2/s; ITAE of the "
+                  "3D position error.", ""]
+        lines += _md_table(["controller", "flight", "mixer", "status", "3D RMSE", "ITAE",
+                            "max error", "peak tilt", "effort", "rotor at limit"], cmp_rows)
+        lines += [""]
+    lines += [f"Generated in {time.perf_counter() - t0:.0f} s.", "", END]
+    md = out / "reproduction.md"
+    with atomic_write(md) as fh:
+        fh.write("# Reproduction report\n\n" + "\n".join(lines) + "\n")
+    write_json(out / "reproduction.json", data)
+    return md
+
+
+def update_doc(doc: Path, generated_md: Path) -> None:
+    """Replace the generated section of ``doc`` (between the markers) by the new one."""
+    text = Path(doc).read_text()
+    new = Path(generated_md).read_text()
+    new = new[new.index(BEGIN): new.index(END) + len(END)]
+    if BEGIN in text and END in text:
+        text = text[: text.index(BEGIN)] + new + text[text.index(END) + len(END):]
+    else:
+        text = text.rstrip("\n") + "\n\n" + new + "\n"
+    with atomic_write(doc) as fh:
+        fh.write(text)
