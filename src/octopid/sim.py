@@ -96,8 +96,8 @@ def _run(x0, w0, plant, alloc, alloc_mode, par, st, lim, traj, ts, substeps, n_s
         log_fsat[i] = gamma[0]
         for k in range(n):
             log_w[i, k] = w_cmd[k]
-        f_now, _, _, _ = _wrench(plant, w_cmd)
-        log_f[i] = f_now
+        f, tx, ty, tz = _wrench(plant, w_cmd)
+        log_f[i] = f
         log_sat[i] = flags
         # divergence checks on the logged state
         status = 0
@@ -123,13 +123,12 @@ def _run(x0, w0, plant, alloc, alloc_mode, par, st, lim, traj, ts, substeps, n_s
         if lag:
             for _ in range(substeps):
                 _rk4_lag(s, w, w_cmd, plant, h, s_next, w_next, k1, k2, k3, k4, tmp, wbuf)
-                s[:] = s_next
-                w[:] = w_next
+                s, s_next = s_next, s
+                w, w_next = w_next, w
         else:
-            f, tx, ty, tz = _wrench(plant, w_cmd)
             for _ in range(substeps):
                 _rk4_const(s, f, tx, ty, tz, plant, h, s_next, k1, k2, k3, k4, tmp)
-                s[:] = s_next
+                s, s_next = s_next, s
     return n_steps + 1, 0
 
 

@@ -238,6 +238,9 @@ def tune(space="expert", base="paper", seed=0, maxiter=25, popsize=None, workers
 
 
 def _num(v: float) -> str:
+    """4 significant digits; the paper's pi/n thresholds are written as "pi/n"."""
+    if v > 0 and abs(math.pi / v - round(math.pi / v)) < 1e-9 and round(math.pi / v) > 1:
+        return f'"pi/{round(math.pi / v)}"'
     return f"{v:.4g}" if abs(v) >= 1e-3 else f"{v:.4e}"
 
 

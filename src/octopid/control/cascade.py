@@ -58,7 +58,8 @@ def _sat(v, lo, hi):
 
 @njit(cache=True, inline="always")
 def _wrap_pi(a):
-    return math.atan2(math.sin(a), math.cos(a))
+    """Angle wrapped to [-pi, pi) (the yaw error, so that psi_d = 0 and psi = 359 deg agree)."""
+    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
 
 
 @njit(cache=True)
