@@ -8,10 +8,10 @@ saturated on its own (eq. 22).  Two modes:
     ``U = C_A^+ Gamma``, then each ``w_k`` is clipped to ``[w_min, w_max]``.
 ``prioritized`` (mode 1, what flight stacks such as PX4 do)
     roll/pitch first, then collective thrust, then yaw: the roll/pitch demand is scaled by
-    the largest factor alpha in [0, 1] for which some collective keeps every rotor inside its
-    limits; the collective is then the demanded one, moved only as far as needed; yaw is
-    finally scaled by the largest beta in [0, 1] that fits.  Without saturation both modes
-    return the same speeds.
+    the largest factor alpha in [0, 1] for which some torque-free collective keeps every
+    rotor inside its limits; the thrust is then the demanded one if it fits torque-free,
+    else the closest one reachable when yaw torque is given up; yaw is finally the feasible
+    value closest to its demand.  Without saturation both modes return the same speeds.
 
 A failed rotor has its column removed from C_A before the pseudo-inverse is recomputed; it
 is commanded to 0 rad/s and produces nothing.
@@ -118,24 +118,25 @@ def pack_allocator(airframe, failed_rotors=()) -> np.ndarray:
 
 
 @njit(cache=True, inline="always")
-def _collective_interval(alpha, a, m0, active, lo, hi, n):
-    """Interval [s_lo, s_hi] of collective thrusts s with lo <= alpha a_k + s m0_k <= hi."""
-    s_lo = -math.inf
-    s_hi = math.inf
+def _interval(c1, a, c2, b, d, active, lo, hi, n):
+    """Interval [v_lo, v_hi] of scalars v with lo <= c1 a_k + c2 b_k + v d_k <= hi for every
+    active rotor k (empty when v_lo > v_hi)."""
+    v_lo = -math.inf
+    v_hi = math.inf
     for k in range(n):
         if active[k] == 0.0:
             continue
-        v = alpha * a[k]
-        mk = m0[k]
-        if mk > 0.0:
-            s_lo = max(s_lo, (lo - v) / mk)
-            s_hi = min(s_hi, (hi - v) / mk)
-        elif mk < 0.0:
-            s_lo = max(s_lo, (hi - v) / mk)
-            s_hi = min(s_hi, (lo - v) / mk)
-        elif v < lo or v > hi:
+        base = c1 * a[k] + c2 * b[k]
+        dk = d[k]
+        if dk > 0.0:
+            v_lo = max(v_lo, (lo - base) / dk)
+            v_hi = min(v_hi, (hi - base) / dk)
+        elif dk < 0.0:
+            v_lo = max(v_lo, (hi - base) / dk)
+            v_hi = min(v_hi, (lo - base) / dk)
+        elif base < lo or base > hi:
             return math.inf, -math.inf
-    return s_lo, s_hi
+    return v_lo, v_hi
 
 
 @njit(cache=True)
@@ -171,23 +172,25 @@ def _allocate(gamma, alloc, mode, w_out, u_rp, u_y, m0):
             w_out[k] = math.sqrt(U)
         return flags
 
-    # prioritized: roll/pitch > thrust > yaw
+    # prioritized: roll/pitch > thrust > yaw.  u_y holds the unit-yaw column M[:, 3].
     inside = True
+    Y = gamma[3]
     for k in range(n):
         m0[k] = M[4 * k]
         u_rp[k] = M[4 * k + 1] * gamma[1] + M[4 * k + 2] * gamma[2]
-        u_y[k] = M[4 * k + 3] * gamma[3]
+        u_y[k] = M[4 * k + 3]
         if active[k] != 0.0:
-            U = m0[k] * T + u_rp[k] + u_y[k]
+            U = m0[k] * T + u_rp[k] + u_y[k] * Y
             if U <= lo or U >= hi:
                 inside = False
     if inside:
         for k in range(n):
-            w_out[k] = math.sqrt(m0[k] * T + u_rp[k] + u_y[k]) if active[k] != 0.0 else 0.0
+            w_out[k] = math.sqrt(m0[k] * T + u_rp[k] + u_y[k] * Y) if active[k] != 0.0 else 0.0
         return 0
     flags = SAT_ROTOR
-    # largest alpha with a feasible collective (bisection; feasibility is monotone in alpha)
-    s_lo, s_hi = _collective_interval(1.0, u_rp, m0, active, lo, hi, n)
+    # 1. roll/pitch: the largest alpha in [0, 1] for which a torque-free collective fits
+    #    (bisection; the feasible set is convex and contains alpha = 0)
+    s_lo, s_hi = _interval(1.0, u_rp, 0.0, m0, m0, active, lo, hi, n)
     alpha = 1.0
     if s_lo > s_hi:
         flags |= SAT_ROLL_PITCH
@@ -195,41 +198,39 @@ def _allocate(gamma, alloc, mode, w_out, u_rp, u_y, m0):
         a_bad = 1.0
         for _ in range(40):
             mid = 0.5 * (a_ok + a_bad)
-            sl, sh = _collective_interval(mid, u_rp, m0, active, lo, hi, n)
+            sl, sh = _interval(mid, u_rp, 0.0, m0, m0, active, lo, hi, n)
             if sl <= sh:
                 a_ok = mid
             else:
                 a_bad = mid
         alpha = a_ok
-        s_lo, s_hi = _collective_interval(alpha, u_rp, m0, active, lo, hi, n)
+        s_lo, s_hi = _interval(alpha, u_rp, 0.0, m0, m0, active, lo, hi, n)
+    # 2. thrust: the demand if it fits torque-free; otherwise the collective closest to it
+    #    for which SOME yaw torque keeps the rotors inside (yaw is given up for thrust)
     s = T
-    if s < s_lo:
-        s = s_lo
-        flags |= SAT_THRUST
-    elif s > s_hi:
-        s = s_hi
-        flags |= SAT_THRUST
-    # yaw: largest beta in [0, 1] that keeps every rotor inside
-    beta = 1.0
-    for k in range(n):
-        if active[k] == 0.0:
-            continue
-        base = alpha * u_rp[k] + s * m0[k]
-        if u_y[k] > 0.0:
-            b = (hi - base) / u_y[k]
-        elif u_y[k] < 0.0:
-            b = (lo - base) / u_y[k]
-        else:
-            continue
-        if b < beta:
-            beta = max(b, 0.0)
-    if beta < 1.0:
+    if T < s_lo or T > s_hi:
+        s_ok = s_lo if T < s_lo else s_hi  # feasible with zero yaw
+        s_bad = T
+        for _ in range(40):
+            mid = 0.5 * (s_ok + s_bad)
+            yl, yh = _interval(alpha, u_rp, mid, m0, u_y, active, lo, hi, n)
+            if yl <= yh:
+                s_ok = mid
+            else:
+                s_bad = mid
+        s = s_ok
+        if abs(s - T) > 1e-9 * max(1.0, abs(T)):
+            flags |= SAT_THRUST
+    # 3. yaw: the feasible yaw torque closest to the demand
+    y_lo, y_hi = _interval(alpha, u_rp, s, m0, u_y, active, lo, hi, n)
+    y = min(max(Y, y_lo), y_hi)
+    if y != Y:
         flags |= SAT_YAW
     for k in range(n):
         if active[k] == 0.0:
             w_out[k] = 0.0
             continue
-        U = alpha * u_rp[k] + s * m0[k] + beta * u_y[k]
+        U = alpha * u_rp[k] + s * m0[k] + y * u_y[k]
         U = min(max(U, lo), hi)
         w_out[k] = math.sqrt(U)
     return flags

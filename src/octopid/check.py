@@ -193,21 +193,26 @@ def render(report: CheckReport, console=None) -> None:
     from rich.console import Console
     from rich.table import Table
 
+    from rich.text import Text
+
     con = console if console is not None else Console(highlight=False)
     d = report.data
     nb, nw = len(report.blocking), len(report.warnings)
     v = report.verdict
-    con.print(
-        f"[bold]octopid check {report.scenario_name}[/]: ts {_fmt_ts(d['ts_s'])}, "
-        f"{d['thrust']['n_rotors']} rotors, m {d['thrust']['mass_kg']:g} kg; "
-        f"[{_STYLE[v.severity]}]{v.severity.upper()}[/] ({nb} blocking, {nw} warnings)"
-    )
+    # Text objects: the scenario name and the messages are printed verbatim, never as markup
+    head = Text()
+    head.append(f"octopid check {report.scenario_name}", style="bold")
+    head.append(f": ts {_fmt_ts(d['ts_s'])}, {d['thrust']['n_rotors']} rotors, "
+                f"m {d['thrust']['mass_kg']:g} kg; ")
+    head.append(v.severity.upper(), style=_STYLE[v.severity])
+    head.append(f" ({nb} blocking, {nw} warnings)")
+    con.print(head)
     table = Table(show_lines=False)
     table.add_column("severity", no_wrap=True)
     table.add_column("topic", style="bold", no_wrap=True)
     table.add_column("finding")
     for f in report.findings:
-        table.add_row(f"[{_STYLE[f.severity]}]{f.severity}[/]", f.topic, f.message)
+        table.add_row(Text(f.severity, style=_STYLE[f.severity]), Text(f.topic), Text(f.message))
     con.print(table)
 
 

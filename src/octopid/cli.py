@@ -7,6 +7,7 @@ Bad input (a scenario file, a ``--set`` override, an option) prints one line
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import sys
 import time
@@ -20,8 +21,7 @@ EXIT_DIVERGED = 3
 
 class _Parser(argparse.ArgumentParser):
     def error(self, message):  # one line, exit 2 (argparse's own convention)
-        self.print_usage(sys.stderr)
-        sys.stderr.write(f"octopid: error: {message}\n")
+        sys.stderr.write(f"octopid: error: {message} (see '{self.prog} --help')\n")
         sys.exit(EXIT_USAGE)
 
 
@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
             "Fly a scenario (a TOML file or a preset name, see 'octopid presets') and write "
             "to --out the paper's figures (Figs. 3-10 plus moments, rotor speeds, rule "
             "activity and errors), timeseries.csv, metrics.json and the resolved "
-            "scenario.json; print a summary table.  A run that diverges stops there, says "
+            "scenario.toml; print a summary table.  A run that diverges stops there, says "
             "when and why, and still writes what it has."
         ),
     )
@@ -151,7 +151,8 @@ def build_parser() -> argparse.ArgumentParser:
 def _console():
     from rich.console import Console
 
-    return Console(highlight=False)
+    # markup off: scenario names, paths and reasons are user text, printed as they are
+    return Console(highlight=False, markup=False)
 
 
 def _cmd_presets(args) -> int:
@@ -168,6 +169,14 @@ def _cmd_presets(args) -> int:
     return 0
 
 
+def _make_dir(option, path):
+    """Create an output folder now, before any work, or fail with a one-line error."""
+    try:
+        Path(path).mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ValueError(f"{option} {str(path)!r}: cannot create the folder ({exc.strerror})") from None
+
+
 def _in_child(fn):
     """Run ``fn()`` in a forked process; return a function that waits and gives its result.
 
@@ -181,20 +190,37 @@ def _in_child(fn):
         return lambda: value
     r, w = os.pipe()
     pid = os.fork()
-    if pid == 0:  # child
-        os.close(r)
-        code = 0
+    if pid == 0:  # child: never returns into the caller's code
+        import signal
+
+        def stop(signum, frame):  # SIGTERM from the parent: unwind so temp files are removed
+            raise KeyboardInterrupt
+
+        signal.signal(signal.SIGTERM, stop)
+        code = 1
         try:
-            payload = pickle.dumps((True, fn()))
-        except BaseException as exc:  # report everything to the parent
-            payload = pickle.dumps((False, exc))
-            code = 1
-        with os.fdopen(w, "wb") as fh:
-            fh.write(payload)
+            os.close(r)
+            try:
+                payload = pickle.dumps((True, fn()))
+                code = 0
+            except BaseException as exc:  # report everything to the parent
+                payload = pickle.dumps((False, exc))
+            with os.fdopen(w, "wb") as fh:
+                fh.write(payload)
+        except BaseException:  # the parent is gone (broken pipe) or interrupted
+            pass
         os._exit(code)
     os.close(w)
 
-    def wait():
+    def wait(cancel=False):
+        if cancel:  # the parent gives up (e.g. Ctrl-C): stop the child, collect it
+            import signal
+
+            with contextlib.suppress(ProcessLookupError):
+                os.kill(pid, signal.SIGTERM)
+            os.close(r)
+            os.waitpid(pid, 0)
+            return None
         with os.fdopen(r, "rb") as fh:
             data = fh.read()
         os.waitpid(pid, 0)
@@ -213,7 +239,9 @@ def summary_table(metrics: dict, title: str):
     def f(v, fmt, scale=1.0):
         return "n/a" if v is None else format(v * scale, fmt)
 
-    table = Table(title=title)
+    from rich.text import Text
+
+    table = Table(title=Text(title))
     for col in ("axis", "RMSE", "max |e|", "ITAE", "min (at s)", "max (at s)", "settling"):
         table.add_column(col, justify="right" if col != "axis" else "left")
     for axis, a in metrics["axes"].items():
@@ -258,16 +286,16 @@ def _key_figures(metrics: dict) -> list[str]:
 
 def _cmd_run(args) -> int:
     from .metrics import compute_metrics
-    from .output import write_json, write_timeseries_csv
+    from .output import write_json, write_timeseries_csv, write_toml
     from .scenario import load_scenario
     from .sim import simulate
 
     t_start = time.perf_counter()
     sc = load_scenario(args.scenario, args.overrides)
     out = args.out if args.out is not None else Path("out") / sc.name
+    _make_dir("--out", out)
     result = simulate(sc)
     metrics = compute_metrics(result)
-    out.mkdir(parents=True, exist_ok=True)
 
     def figures():
         from .plots import plot_all
@@ -276,11 +304,17 @@ def _cmd_run(args) -> int:
 
     # the figures are drawn in a second process (fork) while this one writes the data
     plotting = None if args.no_plots else _in_child(figures)
-    files = [
-        write_timeseries_csv(out / "timeseries.csv", result, every=args.csv_every),
-        write_json(out / "metrics.json", metrics),
-        write_json(out / "scenario.json", sc.model_dump(mode="json")),
-    ]
+    try:
+        files = [
+            write_timeseries_csv(out / "timeseries.csv", result, every=args.csv_every),
+            write_json(out / "metrics.json", metrics),
+            write_toml(out / "scenario.toml", sc.to_toml_dict(),
+                       header=f"# resolved scenario of: octopid run {args.scenario}\n"),
+        ]
+    except BaseException:
+        if plotting is not None:
+            plotting(cancel=True)
+        raise
     if plotting is not None:
         files += plotting()
     con = _console()
@@ -294,7 +328,7 @@ def _cmd_run(args) -> int:
         f"{time.perf_counter() - t_start:.2f} s; {len(files)} files in {out}"
     )
     if result.diverged:
-        con.print(f"[bold red]DIVERGED[/]: {result.reason}")
+        con.print(f"DIVERGED: {result.reason}", style="bold red")
         return EXIT_DIVERGED if args.fail_on_divergence else 0
     return 0
 
@@ -305,6 +339,8 @@ def _cmd_check(args) -> int:
     from .scenario import load_scenario
 
     sc = load_scenario(args.scenario, args.overrides)
+    if args.json is not None:
+        _make_dir("--json", args.json.parent)
     report = run_check(sc)
     render(report, _console())
     if args.json is not None:
@@ -378,6 +414,10 @@ def main(argv=None) -> int:
     except ValueError as exc:  # ScenarioError and every API argument check
         sys.stderr.write(f"octopid: error: {exc}\n")
         return EXIT_USAGE
+    except OSError as exc:  # a file that cannot be written (disk full, permissions)
+        where = f" {exc.filename!r}" if exc.filename else ""
+        sys.stderr.write(f"octopid: error: cannot write{where}: {exc.strerror or exc}\n")
+        return 1
     except KeyboardInterrupt:
         sys.stderr.write("octopid: interrupted\n")
         return 130

@@ -18,9 +18,15 @@ import numpy as np
 from .dynamics import STATE_NAMES
 from .result import AXES, REF_NAMES, U_NAMES, Result
 
-__all__ = ["atomic_write", "write_json", "write_timeseries_csv", "timeseries_columns"]
+__all__ = ["atomic_write", "write_json", "write_toml", "write_timeseries_csv", "timeseries_columns"]
 
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
 
 
 @contextlib.contextmanager
@@ -30,6 +36,7 @@ def atomic_write(path, mode="w"):
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".part", dir=path.parent)
     try:
+        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the usual permissions
         with os.fdopen(fd, mode) as fh:
             yield fh
         os.replace(tmp, path)
@@ -46,6 +53,8 @@ def _jsonable(obj):
         return [_jsonable(v) for v in obj]
     if isinstance(obj, np.ndarray):
         return _jsonable(obj.tolist())
+    if isinstance(obj, bool | np.bool_):
+        return bool(obj)
     if isinstance(obj, np.integer):
         return int(obj)
     if isinstance(obj, float | np.floating):
@@ -62,6 +71,17 @@ def write_json(path, obj) -> Path:
     return Path(path)
 
 
+def write_toml(path, obj: dict, header: str = "") -> Path:
+    """Write ``obj`` as TOML (inf and nan survive, unlike JSON), atomically; ``header`` is
+    written first (e.g. comment lines)."""
+    import tomli_w
+
+    with atomic_write(path) as fh:
+        fh.write(header)
+        fh.write(tomli_w.dumps(obj))
+    return Path(path)
+
+
 def timeseries_columns(n_rotors: int) -> list[str]:
     """Column names of :func:`write_timeseries_csv` (units in the names)."""
     units = {"x": "m", "y": "m", "z": "m", "vx": "m_s", "vy": "m_s", "vz": "m_s",
@@ -70,7 +90,8 @@ def timeseries_columns(n_rotors: int) -> list[str]:
     cols = ["t_s"]
     cols += [f"{n}_{units[n]}" for n in STATE_NAMES]
     cols += [f"{n}_{'rad' if n in ('psi_d', 'phi_d', 'theta_d') else 'm'}" for n in REF_NAMES]
-    cols += list(U_NAMES)
+    cols += [f"{n}_{u}" for n, u in zip(U_NAMES, ("rad", "rad", "m_s2", "Nm", "Nm", "Nm"),
+                                        strict=True)]
     cols += ["tau_phi_sat_Nm", "tau_theta_sat_Nm", "tau_psi_sat_Nm"]
     cols += ["F_Tc_N", "F_Tc_sat_N", "f_T_N"]
     cols += [f"w{k + 1}_rpm" for k in range(n_rotors)]
@@ -81,7 +102,9 @@ def timeseries_columns(n_rotors: int) -> list[str]:
 
 def write_timeseries_csv(path, result: Result, every: int = 1) -> Path:
     """Write the logged run as CSV (one row per ``every`` control steps), atomically."""
-    sl = slice(None, None, max(1, int(every)))
+    if isinstance(every, bool) or not isinstance(every, int | np.integer) or every < 1:
+        raise ValueError(f"every: got {every!r}; expected an integer >= 1")
+    sl = slice(None, None, int(every))
     floats = np.column_stack([
         result.t[sl], result.state[sl], result.ref[sl], result.u[sl], result.moments[sl],
         result.thrust_cmd[sl], result.thrust_sat[sl], result.thrust[sl],

@@ -430,6 +430,19 @@ class Scenario(_Model):
     allocation: AllocationSpec = AllocationSpec()
     safety: SafetySpec = SafetySpec()
 
+    def to_toml_dict(self) -> dict:
+        """The resolved scenario as a TOML-ready dict (``octopid.output.write_toml``); loading
+        it back gives the same scenario (``None`` values, i.e. defaults, are left out)."""
+
+        def clean(v):
+            if isinstance(v, dict):
+                return {k: clean(u) for k, u in v.items() if u is not None}
+            if isinstance(v, list):
+                return [clean(u) for u in v]
+            return v
+
+        return clean(self.model_dump(mode="python"))
+
     def compile(self) -> CompiledScenario:
         """The plain arrays the kernel runs on (computed afresh; a few milliseconds)."""
         af = self.airframe.airframe
@@ -517,6 +530,17 @@ _FIELD_MSG = re.compile(r"^[A-Za-z_]\w*( = |: )")
 _TAGS = {"classic", "expert", "helix", "hover", "step", "waypoints", "figure-eight"}
 
 
+def _leaves(d: dict, prefix: str) -> list[tuple[str, Any]]:
+    """Dotted (key, value) pairs of the values inside a nested table."""
+    out = []
+    for k, v in d.items():
+        if isinstance(v, dict):
+            out += _leaves(v, f"{prefix}.{k}")
+        else:
+            out.append((f"{prefix}.{k}", v))
+    return out
+
+
 def _format_errors(err: ValidationError, source: str) -> ScenarioError:
     lines = []
     for e in err.errors():
@@ -528,6 +552,10 @@ def _format_errors(err: ValidationError, source: str) -> ScenarioError:
         kind = e["type"]
         if kind == "missing":
             lines.append(f"{key}: required key is missing")
+        elif kind == "extra_forbidden" and isinstance(e["input"], dict):
+            leaves = _leaves(e["input"], key)
+            shown = "; ".join(f"{k} = {v!r}" for k, v in leaves[:2]) or f"{key} = {{}}"
+            lines.append(f"{shown}: unknown key ({key} is not a table of a scenario)")
         elif kind == "extra_forbidden":
             lines.append(f"{key} = {e['input']!r}: unknown key")
         elif kind == "union_tag_invalid":
@@ -640,7 +668,11 @@ def _load_raw(path_or_preset, chain) -> tuple[dict, str]:
     if p.suffix == ".toml" or p.exists():
         if not p.is_file():
             raise ScenarioError(f"scenario: file {src!r} not found")
-        text = p.read_text()
+        try:
+            text = p.read_text(encoding="utf-8")
+        except UnicodeDecodeError as exc:
+            raise ScenarioError(f"{p.name}: not a UTF-8 text file ({exc.reason} at byte "
+                                f"{exc.start}); expected a TOML scenario") from None
         source = p.name
         base_dir = p.parent
     else:

@@ -1,0 +1,574 @@
+"""The command line end to end, in subprocesses: outputs of ``octopid run``, divergence, bad
+input (one line on stderr, exit 2, nothing written), presets, help, ``check``, and outputs
+that stay complete-or-absent when a run is interrupted."""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import re
+import signal
+import subprocess
+import sys
+import time
+import tomllib
+from pathlib import Path
+
+import pytest
+from PIL import Image
+
+import octopid
+from octopid.output import atomic_write, timeseries_columns
+from octopid.scenario import load_scenario, preset_names
+
+CLI = [sys.executable, "-m", "octopid.cli"]
+SCRIPT = Path(sys.executable).with_name("octopid")
+PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+PNG_END = b"IEND\xaeB`\x82"
+FIGURES = [
+    "fig03_trajectory_3d", "fig04_phi", "fig05_theta", "fig06_psi", "fig07_z", "fig08_x",
+    "fig09_y", "fig10_thrust", "fig11_moments", "fig12_rotor_speeds", "fig13_rule_activity",
+    "fig14_errors",
+]
+DATA_FILES = ["metrics.json", "scenario.toml", "timeseries.csv"]
+AXES = ["x", "y", "z", "phi", "theta", "psi"]
+
+
+def env():
+    e = dict(os.environ)
+    e["COLUMNS"] = "200"  # rich wraps at 80 columns without a terminal
+    e.pop("FORCE_COLOR", None)
+    return e
+
+
+def octopid_cli(*args, cwd, timeout=180) -> subprocess.CompletedProcess:
+    return subprocess.run([*CLI, *map(str, args)], cwd=cwd, env=env(), capture_output=True,
+                          text=True, timeout=timeout)
+
+
+def listing(d: Path) -> list[str]:
+    return sorted(p.name for p in d.iterdir())
+
+
+def assert_png(path: Path):
+    data = path.read_bytes()
+    assert data[:8] == PNG_SIGNATURE, path
+    assert data.endswith(PNG_END), f"{path} is truncated"
+    with Image.open(path) as im:
+        im.verify()
+
+
+def read_csv(path: Path):
+    with open(path, newline="") as fh:
+        rows = list(csv.reader(fh))
+    return rows[0], rows[1:]
+
+
+def assert_no_leftovers(d: Path):
+    bad = [n for n in listing(d) if n.startswith(".") or n.endswith((".part", ".tmp"))]
+    assert bad == [], f"temporary files left in {d}: {bad}"
+
+
+def no_traceback(p: subprocess.CompletedProcess):
+    assert "Traceback" not in p.stdout and "Traceback" not in p.stderr, p.stderr
+
+
+# --------------------------------------------------------------------------------------------
+# octopid run: outputs
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def hover_run(tmp_path_factory):
+    cwd = tmp_path_factory.mktemp("hover")
+    out = cwd / "out"
+    p = octopid_cli("run", "hover", "--set", "timing.duration_s=1", "--out", out, cwd=cwd)
+    return p, out, cwd
+
+
+def test_run_hover_exit_and_summary(hover_run):
+    p, out, _ = hover_run
+    assert p.returncode == 0, p.stderr
+    no_traceback(p)
+    assert p.stderr == ""
+    assert "octopid run hover" in p.stdout
+    for axis in AXES:  # one table row per axis
+        assert re.search(rf"^\W*{axis}\s+│", p.stdout, re.M), axis
+    assert "RMSE" in p.stdout and "ITAE" in p.stdout
+    assert re.search(r"3D position error: RMS \d+\.\d+ m, max \d+\.\d+ m", p.stdout)
+    assert "DIVERGED" not in p.stdout
+    assert f"15 files in {out}" in p.stdout
+
+
+def test_run_hover_files(hover_run):
+    _, out, cwd = hover_run
+    assert listing(out) == sorted([f"{f}.png" for f in FIGURES] + DATA_FILES)
+    for f in FIGURES:
+        assert_png(out / f"{f}.png")
+    assert_no_leftovers(out)
+    assert listing(cwd) == ["out"]  # nothing else written (no default out/<name>)
+
+
+def test_run_hover_timeseries_csv(hover_run):
+    _, out, _ = hover_run
+    header, rows = read_csv(out / "timeseries.csv")
+    assert header == timeseries_columns(8)
+    for col in ("t_s", "x_m", "vx_m_s", "phi_rad", "p_rad_s", "x_d_m", "psi_d_rad", "F_Tc_N",
+                "tau_phi_sat_Nm", "w1_rpm", "w8_rpm"):
+        assert col in header
+    assert len(rows) == round(1.0 / 0.001) + 1
+    values = [[float(v) for v in row] for row in rows]  # every value is numeric
+    assert all(len(r) == len(header) for r in values)
+    assert all(math.isfinite(v) for r in values for v in r)
+    t = [r[0] for r in values]
+    assert t[0] == 0.0 and t[-1] == pytest.approx(1.0)
+    assert all(b > a for a, b in zip(t, t[1:], strict=False))
+    # the hover preset starts at (1, -1, 2)
+    assert values[0][1:4] == [1.0, -1.0, 2.0]
+
+
+def test_run_hover_metrics_json(hover_run):
+    _, out, _ = hover_run
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["status"] == "ok"
+    assert list(m["axes"]) == AXES
+    assert m["n_steps"] == 1001  # samples t = 0, ts, ..., 1 s
+    assert m["rms_3d"] > 0
+
+
+def test_run_hover_scenario_toml(hover_run):
+    _, out, _ = hover_run
+    d = tomllib.loads((out / "scenario.toml").read_text())
+    assert d["name"] == "hover"
+    assert d["timing"]["duration_s"] == 1.0
+    assert d["trajectory"]["kind"] == "hover"
+    assert d["gains"]["x"]["kp"] == 0.3
+
+
+def test_run_hover_scenario_toml_round_trips(hover_run):
+    _, out, _ = hover_run
+    again = load_scenario(out / "scenario.toml")
+    assert again.model_dump() == load_scenario("hover", ["timing.duration_s=1"]).model_dump()
+
+
+def test_run_no_plots_and_csv_every(tmp_path):
+    out = tmp_path / "o"
+    p = octopid_cli("run", "hover", "--set", "timing.duration_s=1", "--no-plots",
+                    "--csv-every", "10", "--out", out, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert listing(out) == DATA_FILES  # no figures
+    header, rows = read_csv(out / "timeseries.csv")
+    assert len(rows) == math.ceil(1001 / 10) == 101
+    t = [float(r[0]) for r in rows]
+    assert t[0] == 0.0 and t[1] == pytest.approx(0.01) and t[-1] == pytest.approx(1.0)
+    assert "3 files in" in p.stdout
+
+
+def test_run_svg_and_pdf(tmp_path):
+    out = tmp_path / "o"
+    p = octopid_cli("run", "hover", "--set", "timing.duration_s=1", "--format", "svg,pdf",
+                    "--out", out, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    names = listing(out)
+    assert names == sorted([f"{f}.{e}" for f in FIGURES for e in ("svg", "pdf")] + DATA_FILES)
+    for f in FIGURES:
+        svg = (out / f"{f}.svg").read_text()
+        assert "<svg" in svg[:2000] and svg.rstrip().endswith("</svg>")
+        pdf = (out / f"{f}.pdf").read_bytes()
+        assert pdf.startswith(b"%PDF-") and b"%%EOF" in pdf[-64:]
+    assert_no_leftovers(out)
+
+
+@pytest.mark.parametrize("opt, value, needle", [
+    ("--format", "gif", "'gif'"),
+    ("--format", "png,jpeg", "'png,jpeg'"),
+    ("--format", ",", "','"),
+    ("--csv-every", "0", "'0'"),
+    ("--csv-every", "-3", "'-3'"),
+    ("--csv-every", "x", "'x'"),
+])
+def test_run_bad_option(tmp_path, opt, value, needle):
+    p = octopid_cli("run", "hover", opt, value, "--out", tmp_path / "o", cwd=tmp_path)
+    assert p.returncode == 2
+    no_traceback(p)
+    errors = [ln for ln in p.stderr.splitlines() if ln.startswith("octopid: error:")]
+    assert len(errors) == 1 and p.stderr.splitlines()[-1] == errors[0]
+    assert opt in errors[0] and needle in errors[0]
+    assert p.stdout == ""
+    assert listing(tmp_path) == []
+
+
+def test_run_bad_option_is_one_line(tmp_path):
+    p = octopid_cli("run", "hover", "--format", "gif", cwd=tmp_path)
+    assert p.returncode == 2
+    assert len(p.stderr.splitlines()) == 1
+
+
+# --------------------------------------------------------------------------------------------
+# divergence
+# --------------------------------------------------------------------------------------------
+
+DIVERGED_RE = re.compile(r"DIVERGED: diverged at t = (\d+\.\d+) s: (.+)")
+
+
+def test_run_diverging(tmp_path):
+    out = tmp_path / "o"
+    p = octopid_cli("run", "paper", "--set", "timing.duration_s=5", "--out", out, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    no_traceback(p)
+    m = DIVERGED_RE.search(p.stdout)
+    assert m, p.stdout
+    t_div = float(m.group(1))
+    assert 0.0 < t_div < 5.0
+    assert "roll or pitch" in m.group(2) or "position" in m.group(2) or "finite" in m.group(2)
+    assert listing(out) == sorted([f"{f}.png" for f in FIGURES] + DATA_FILES)
+    for f in FIGURES:
+        assert_png(out / f"{f}.png")
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics["status"] == "diverged"
+    assert metrics["reason"] == m.group(0).removeprefix("DIVERGED: ")
+    assert metrics["divergence_time"] == pytest.approx(t_div, abs=1e-3)
+    _, rows = read_csv(out / "timeseries.csv")
+    assert len(rows) == round(t_div / 0.001) + 1  # truncated at the divergence
+    assert float(rows[-1][0]) == pytest.approx(t_div, abs=1e-3)
+    assert f"simulated {t_div:.3f} s" in p.stdout
+    assert_no_leftovers(out)
+
+
+def test_run_fail_on_divergence(tmp_path):
+    out = tmp_path / "o"
+    p = octopid_cli("run", "paper", "--set", "timing.duration_s=5", "--no-plots",
+                    "--fail-on-divergence", "--out", out, cwd=tmp_path)
+    assert p.returncode == 3
+    no_traceback(p)
+    assert DIVERGED_RE.search(p.stdout)
+    assert listing(out) == DATA_FILES
+    assert json.loads((out / "metrics.json").read_text())["status"] == "diverged"
+
+
+# --------------------------------------------------------------------------------------------
+# bad input: one line, exit 2, nothing written
+# --------------------------------------------------------------------------------------------
+
+BAD_TOML_SYNTAX = 'extends = "hover"\n[gains.x\nkp = 1\n'
+BAD_TOML_KEY = 'extends = "hover"\n\n[gains.x]\nbogus_gain = 1.5\n'
+
+BAD_INPUT = {
+    "negative gain": (["hover", "--set", "gains.x.kp=-1"], ["gains.x.kp", "-1"]),
+    "non-numeric gain": (["hover", "--set", "gains.x.kp=abc"], ["gains.x.kp", "abc"]),
+    "unknown override key": (["hover", "--set", "nonsense.key=1"], ["nonsense", "1", "unknown"]),
+    "override without =": (["hover", "--set", "noequals"], ["noequals", "KEY=VALUE"]),
+    "TOML syntax error": (["syntax.toml"], ["syntax.toml", "TOML", "line 2"]),
+    "TOML unknown key": (["unknown.toml"], ["unknown.toml", "gains.x.bogus_gain", "1.5",
+                                            "unknown key"]),
+    "missing file": (["missing.toml"], ["missing.toml", "not found"]),
+    "unknown preset": (["no-such-preset"], ["no-such-preset", "preset", "hover"]),
+}
+
+
+@pytest.mark.parametrize("case", list(BAD_INPUT))
+def test_run_bad_input(tmp_path, case):
+    args, needles = BAD_INPUT[case]
+    (tmp_path / "syntax.toml").write_text(BAD_TOML_SYNTAX)
+    (tmp_path / "unknown.toml").write_text(BAD_TOML_KEY)
+    before = listing(tmp_path)
+    p = octopid_cli("run", *args, "--out", tmp_path / "o", cwd=tmp_path)
+    assert p.returncode == 2, (p.stdout, p.stderr)
+    no_traceback(p)
+    lines = p.stderr.splitlines()
+    assert len(lines) == 1, p.stderr
+    assert lines[0].startswith("octopid: error:")
+    for needle in needles:
+        assert needle in lines[0], (needle, lines[0])
+    assert p.stdout == ""
+    assert listing(tmp_path) == before  # no output folder, no default out/
+
+
+def test_check_bad_input(tmp_path):
+    p = octopid_cli("check", "hover", "--set", "gains.z.ki=-2", "--json", tmp_path / "c.json",
+                    cwd=tmp_path)
+    assert p.returncode == 2
+    no_traceback(p)
+    assert p.stderr.splitlines() == [p.stderr.strip()]
+    assert p.stderr.startswith("octopid: error:") and "gains.z.ki" in p.stderr and "-2" in p.stderr
+    assert listing(tmp_path) == []
+
+
+def test_run_unwritable_out(tmp_path):
+    (tmp_path / "afile").write_text("")
+    p = octopid_cli("run", "hover", "--set", "timing.duration_s=0.1", "--no-plots",
+                    "--out", tmp_path / "afile" / "sub", cwd=tmp_path)
+    no_traceback(p)
+    assert p.returncode == 2
+    assert p.stderr.startswith("octopid: error:") and len(p.stderr.splitlines()) == 1
+
+
+def test_run_non_utf8_file_names_file(tmp_path):
+    (tmp_path / "latin.toml").write_bytes(b'name = "\xff\xfe"\n')
+    p = octopid_cli("run", "latin.toml", "--out", tmp_path / "o", cwd=tmp_path)
+    assert p.returncode == 2
+    no_traceback(p)
+    assert p.stderr.startswith("octopid: error:") and "latin.toml" in p.stderr
+
+
+def test_run_name_with_brackets(tmp_path):
+    p = octopid_cli("run", "hover", "--set", 'name="a[/]b"', "--set", "timing.duration_s=0.1",
+                    "--no-plots", "--out", tmp_path / "o", cwd=tmp_path)
+    no_traceback(p)
+    assert p.returncode == 0
+    assert "octopid run a[/]b" in p.stdout
+
+
+def test_run_out_dir_with_brackets_is_printed_verbatim(tmp_path):
+    out = tmp_path / "run[red]1"
+    p = octopid_cli("run", "hover", "--set", "timing.duration_s=0.1", "--no-plots", "--out", out,
+                    cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert listing(out) == DATA_FILES
+    assert f"3 files in {out}" in p.stdout
+
+
+# --------------------------------------------------------------------------------------------
+# user scenario files
+# --------------------------------------------------------------------------------------------
+
+
+def test_run_user_file_extends_preset(tmp_path):
+    (tmp_path / "mine.toml").write_text('extends = "hover"\n\n[gains.z]\nkp = 5.0\n')
+    out = tmp_path / "o"
+    p = octopid_cli("run", "mine.toml", "--set", "timing.duration_s=1", "--no-plots",
+                    "--out", out, cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert "DIVERGED" not in p.stdout
+    sc = tomllib.loads((out / "scenario.toml").read_text())
+    assert sc["gains"]["z"]["kp"] == 5.0  # the change
+    assert sc["gains"]["z"]["ki"] == 1.0 and sc["gains"]["z"]["type"] == "classic"  # inherited
+    assert sc["name"] == "hover" and sc["trajectory"]["kind"] == "hover"
+    assert sc["trajectory"]["position_m"] == [0.0, 0.0, 2.0]
+    assert sc["initial"]["position_m"] == [1.0, -1.0, 2.0]
+    assert json.loads((out / "metrics.json").read_text())["status"] == "ok"
+
+
+# --------------------------------------------------------------------------------------------
+# presets, help, version
+# --------------------------------------------------------------------------------------------
+
+
+def test_presets_lists_every_preset(tmp_path):
+    p = octopid_cli("presets", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    names = preset_names()
+    assert {"paper", "hover", "helix-classic"} <= set(names)
+    for name in names:
+        assert re.search(rf"│ {re.escape(name)}\s+│", p.stdout), name
+    assert listing(tmp_path) == []
+
+
+HELP = {
+    (): ["run", "presets", "check", "tune", "--version", "--help"],
+    ("run",): ["SCENARIO_OR_PRESET", "--set", "--out", "--format", "--csv-every", "--no-plots",
+               "--fail-on-divergence"],
+    ("check",): ["SCENARIO_OR_PRESET", "--set", "--json"],
+    ("tune",): ["--space", "--base", "--seed", "--generations", "--workers", "--allocation",
+                "--name", "--out"],
+    ("presets",): ["--help", "presets"],
+}
+
+
+@pytest.mark.parametrize("cmd", list(HELP), ids=lambda c: " ".join(c) or "top")
+def test_help(tmp_path, cmd):
+    p = octopid_cli(*cmd, "--help", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.startswith(f"usage: octopid{''.join(' ' + c for c in cmd)}")
+    for needle in HELP[cmd]:
+        assert needle in p.stdout, needle
+    assert p.stderr == ""
+
+
+def test_no_command_prints_help(tmp_path):
+    p = octopid_cli(cwd=tmp_path)
+    assert p.returncode == 2
+    assert p.stdout.startswith("usage: octopid")
+    assert "COMMAND" in p.stdout and "run" in p.stdout
+    no_traceback(p)
+
+
+def test_version(tmp_path):
+    p = octopid_cli("--version", cwd=tmp_path)
+    assert p.returncode == 0
+    assert p.stdout.strip() == f"octopid {octopid.__version__}"
+
+
+@pytest.mark.skipif(not SCRIPT.exists(), reason="console script not installed next to python")
+def test_console_script_version(tmp_path):
+    p = subprocess.run([str(SCRIPT), "--version"], cwd=tmp_path, env=env(), capture_output=True,
+                       text=True, timeout=60)
+    assert p.returncode == 0
+    assert p.stdout.strip() == f"octopid {octopid.__version__}"
+
+
+# --------------------------------------------------------------------------------------------
+# octopid check
+# --------------------------------------------------------------------------------------------
+
+
+def test_check_paper_blocking_with_json(tmp_path):
+    report = tmp_path / "sub" / "check.json"
+    p = octopid_cli("check", "paper", "--json", report, cwd=tmp_path)
+    assert p.returncode == 1, p.stderr
+    no_traceback(p)
+    assert "octopid check paper" in p.stdout and "BLOCKING" in p.stdout
+    assert "severity" in p.stdout and "topic" in p.stdout and "finding" in p.stdout
+    d = json.loads(report.read_text())
+    findings = d["findings"]
+    assert findings and all({"severity", "topic", "message", "numbers"} <= set(f) for f in findings)
+    assert {f["severity"] for f in findings} <= {"ok", "warning", "blocking"}
+    blocking = [f["topic"] for f in findings if f["severity"] == "blocking" and f["topic"] != "verdict"]
+    assert blocking and d["blocking"] == blocking
+    n_warn = sum(f["severity"] == "warning" and f["topic"] != "verdict" for f in findings)
+    assert f"({len(blocking)} blocking, {n_warn} warnings)" in p.stdout
+    assert_no_leftovers(report.parent)
+
+
+def test_check_helix_classic_ok(tmp_path):
+    p = octopid_cli("check", "helix-classic", cwd=tmp_path)
+    assert p.returncode == 0, p.stdout
+    assert "(0 blocking" in p.stdout
+    assert listing(tmp_path) == []
+
+
+# --------------------------------------------------------------------------------------------
+# interrupted output: nothing partial may look complete
+# --------------------------------------------------------------------------------------------
+
+
+def test_atomic_write_exception_leaves_no_file(tmp_path):
+    target = tmp_path / "deep" / "metrics.json"
+    with pytest.raises(RuntimeError, match="mid-write"):
+        with atomic_write(target) as fh:
+            fh.write('{"status": "ok", ')
+            raise RuntimeError("mid-write")
+    assert not target.exists()
+    assert listing(target.parent) == []
+
+
+HELIX_ROWS = round(60.0 / 0.001) + 1
+
+
+def live_in_group(pgid: int) -> list[int]:
+    """Pids of the process group that are still running (zombies waiting to be reaped excluded)."""
+    pids = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            stat = (entry / "stat").read_text()
+        except OSError:
+            continue
+        fields = stat[stat.rfind(")") + 2:].split()
+        if int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
+            pids.append(int(entry.name))
+    return pids
+
+
+def wait_group(pgid: int, timeout=60.0):
+    t_end = time.monotonic() + timeout
+    while live_in_group(pgid):
+        assert time.monotonic() < t_end, "octopid processes still running"
+        time.sleep(0.02)
+
+
+def assert_complete_or_absent(out: Path):
+    """Every visible file in ``out`` is complete; no temporary file is left behind."""
+    if not out.exists():
+        return
+    assert_no_leftovers(out)
+    for path in out.iterdir():
+        if path.suffix == ".png":
+            assert path.stem in FIGURES
+            assert_png(path)
+        elif path.suffix == ".json":
+            assert path.name == "metrics.json"
+            json.loads(path.read_text())
+        elif path.suffix == ".toml":
+            assert path.name == "scenario.toml"
+            tomllib.loads(path.read_text())
+        elif path.name == "timeseries.csv":
+            text = path.read_text()
+            assert text.endswith("\n")
+            header, rows = read_csv(path)
+            assert header == timeseries_columns(8)
+            assert len(rows) == HELIX_ROWS
+            assert all(len(r) == len(header) for r in rows[-3:])
+            assert float(rows[-1][0]) == pytest.approx(60.0)
+        else:
+            pytest.fail(f"unexpected file {path.name}")
+
+
+def start_helix(out: Path, cwd: Path) -> subprocess.Popen:
+    return subprocess.Popen([*CLI, "run", "helix-classic", "--out", str(out)], cwd=cwd, env=env(),
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            start_new_session=True)
+
+
+def wait_for_entry(p: subprocess.Popen, out: Path, prefix: tuple[str, ...], timeout=60.0):
+    t_end = time.monotonic() + timeout
+    while p.poll() is None and time.monotonic() < t_end:
+        if out.exists() and any(n.startswith(prefix) for n in os.listdir(out)):
+            return
+        time.sleep(0.005)
+
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists() or os.name != "posix",
+                                reason="needs POSIX signals and /proc")
+
+
+@needs_proc
+@pytest.mark.parametrize("when", ["after 1.0 s", "during the first write", "after the first figure"])
+def test_sigint_leaves_only_complete_files(tmp_path, when):
+    """Ctrl-C (SIGINT to the whole process group) during a 60 s helix run."""
+    out = tmp_path / "o"
+    p = start_helix(out, tmp_path)
+    try:
+        if when == "after 1.0 s":
+            time.sleep(1.0)
+        elif when == "during the first write":  # out/ is created just before the first file
+            wait_for_entry(p, out, ("",))
+        else:  # some files complete, others being written
+            wait_for_entry(p, out, ("fig",))
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    wait_group(p.pid)
+    assert p.returncode in (0, 130), err
+    if p.returncode == 130:
+        assert "octopid: interrupted" in err
+    assert_complete_or_absent(out)
+
+
+@needs_proc
+def test_sigint_to_parent_stops_plotting(tmp_path):
+    out = tmp_path / "o"
+    p = start_helix(out, tmp_path)
+    try:
+        wait_for_entry(p, out, (".fig", "fig"))  # the plotting child has started
+        assert p.poll() is None
+        os.kill(p.pid, signal.SIGINT)
+        p.wait(timeout=120)
+        at_exit = [n for n in listing(out) if not n.startswith(".")]
+        _, err = p.communicate(timeout=120)  # returns when every writer of stderr is gone
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    wait_group(p.pid)
+    assert p.returncode == 130
+    assert_complete_or_absent(out)  # still: whatever exists is complete
+    assert "Traceback" not in err, err
+    assert [n for n in listing(out) if not n.startswith(".")] == at_exit
