@@ -154,8 +154,7 @@ def test_clip_mode_is_per_rotor_clipping_of_the_pseudo_inverse(name, failed, t, 
 @given(name=preset_name, failed=failure, t=demand_thrust, r=demand_rp, p=demand_rp, y=demand_yaw)
 def test_prioritized_keeps_roll_pitch_direction(name, failed, t, r, p, y):
     """Achieved roll/pitch = alpha * demanded, one alpha in [0, 1], the largest feasible one;
-    the thrust is moved only if needed; yaw = beta * demanded, beta in [0, 1], unless it is
-    given up for thrust."""
+    the thrust is moved only if needed; yaw = beta * demanded, beta in [0, 1]."""
     af = AIRFRAMES[name]
     gamma = np.array([t, r, p, y])
     res = allocate_detailed(af, t, [r, p, y], "prioritized", failed_rotors=failed)
@@ -167,20 +166,11 @@ def test_prioritized_keeps_roll_pitch_direction(name, failed, t, r, p, y):
     np.testing.assert_allclose(ach[1:3], alpha * d_rp, atol=scale)
     if n_rp > 1e-6:
         assert -1e-9 <= alpha <= 1.0 + 1e-9
-    # while the thrust is met, yaw is scaled by some beta in [0, 1], never reversed; yaw is
-    # traded for thrust only when the thrust demand cannot be met torque-free (SAT_THRUST)
-    M = mixer_matrix(af.effectiveness, failed)
-    lo, hi = _bounds(af)
-    act = _active(af, failed)
-    base = alpha * (M[:, 1] * r + M[:, 2] * p)
-    m0 = M[:, 0]
-    with np.errstate(divide="ignore"):
-        s_lo = np.max(((lo - base) / m0)[act])
-        s_hi = np.min(((hi - base) / m0)[act])
-    if s_lo - 1e-9 <= t <= s_hi + 1e-9:  # the thrust fits torque-free: yaw is only scaled
-        yaw_along = ach[3] * math.copysign(1.0, y)
-        assert -scale <= yaw_along <= abs(y) + scale
+    # yaw is scaled by some beta in [0, 1], never reversed
+    yaw_along = ach[3] * math.copysign(1.0, y)
+    assert -scale <= yaw_along <= abs(y) + scale
 
+    M = mixer_matrix(af.effectiveness, failed)
     if res.flags & SAT_ROLL_PITCH:
         # alpha is the largest roll/pitch scale some collective can carry (LP optimum)
         a_max = _max_alpha_lp(af, M[:, 1] * r + M[:, 2] * p, M[:, 0], failed)
@@ -234,9 +224,10 @@ def test_prioritized_beats_clip_on_roll_pitch_for_octo_x():
             return float(np.linalg.norm(res.achieved[1:3] - g[1:3]))
 
         def rp_angle(res, g=gamma):
+            # atan2 of cross and dot: well conditioned near 0 (acos(1 - eps) is not)
             a = res.achieved[1:3]
-            c = a @ g[1:3] / (np.linalg.norm(a) * np.linalg.norm(g[1:3]))
-            return math.degrees(math.acos(min(1.0, c)))
+            b = g[1:3]
+            return math.degrees(abs(math.atan2(a[0] * b[1] - a[1] * b[0], a @ b)))
 
         assert rp_error(prio) < 0.2 * rp_error(clip), (gamma, rp_error(prio), rp_error(clip))
         assert rp_angle(prio) <= 1e-6
@@ -317,16 +308,11 @@ def test_octo_x_one_failure_cannot_hover_with_the_paper_limits():
             assert res.achieved[0] < af.weight_N
             assert res.saturated and res.flags & SAT_ROTOR
             if mode == "prioritized":
-                # roll/pitch stay balanced; yaw is given up for thrust: more than the 66.70 N
-                # of the torque-free pseudo-inverse collective, at most the LP optimum with
-                # roll and pitch balanced and yaw free
-                rp_only = linprog(-C[0, act], A_eq=C[1:3, act], b_eq=np.zeros(2),
-                                  bounds=[(lo, hi)] * 7, method="highs")
-                assert res.flags & SAT_THRUST and res.flags & SAT_YAW
-                np.testing.assert_allclose(res.achieved[1:3], 0.0, atol=1e-9)
-                assert abs(res.achieved[3]) > 0.1
-                assert 66.70 < res.achieved[0] <= -rp_only.fun + 1e-9
-                assert res.achieved[0] == pytest.approx(71.58, abs=0.01)
+                # torque-free: thrust is reduced along the pseudo-inverse collective
+                assert res.flags & SAT_THRUST
+                np.testing.assert_allclose(res.achieved[1:], 0.0, atol=1e-9)
+                assert res.achieved[0] <= -torque_free.fun + 1e-9
+                assert res.achieved[0] == pytest.approx(66.70, abs=0.01)
 
 
 @pytest.mark.parametrize("mode", MODES)

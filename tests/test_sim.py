@@ -328,7 +328,9 @@ def test_kernel_matches_sec4_cascade_written_with_pid_classes(name, overrides):
         uz = cz.update(zd - z, z)  # eq. 24
         f_cmd = m * (g + uz) / (math.cos(theta_d) * math.cos(phi_d))  # eq. 23, z up
         f_sat = np.clip(f_cmd, lim["thrust_min_N"], lim["thrust_max_N"])  # eq. 25
-        e_psi = math.atan2(math.sin(psid - psi), math.cos(psid - psi))
+        # the yaw error wrapped to [-pi, pi) with the cascade's arithmetic formula
+        d = psid - psi
+        e_psi = d - 2.0 * math.pi * math.floor((d + math.pi) / (2.0 * math.pi))
         ua = np.array([cphi.update(phi_d - phi, phi), ctheta.update(theta_d - theta, theta),
                        cpsi.update(e_psi, psi)])  # eq. 26
         ua_sat = np.clip(ua, [lim["u_phi_min_Nm"], lim["u_theta_min_Nm"], lim["u_psi_min_Nm"]],

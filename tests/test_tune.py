@@ -112,7 +112,11 @@ def test_classic_space_gains(paper):
     assert set(g) == set(AXES5)
     for group, axes in GROUP_AXES.items():
         for a in axes:
-            assert set(g[a]) == {"type", "kp", "ki", "kd"}
+            # the attitude loops take their derivative on the measurement (no kick)
+            extra = {"derivative_on"} if group == "att" else set()
+            assert set(g[a]) == {"type", "kp", "ki", "kd"} | extra
+            if extra:
+                assert g[a]["derivative_on"] == "measurement"
             assert g[a]["type"] == "classic"
             for k in ("kp", "ki", "kd"):
                 assert g[a][k] == pytest.approx(v[f"{group}.{k}"], rel=1e-12)
@@ -203,14 +207,22 @@ def test_tune_small_budget(tuned, training, paper):
     assert r.x.shape == (9,) and np.all(lo <= r.x) and np.all(r.x <= hi)
     assert r.evaluations >= 18  # popsize 2 x 9 parameters, initial population + 1 generation
     assert 1 <= len(r.history) <= 2 and all(math.isfinite(h) for h in r.history)
-    assert list(r.costs) == [label for label, _ in TRAINING]
+    # each training flight once with each mixer (allocation="both", the default)
+    assert list(r.costs) == [f"{label} ({mode})" for label, _ in TRAINING
+                             for mode in ("clip", "prioritized")]
     assert r.cost == pytest.approx(sum(r.costs.values()))
     assert math.isfinite(r.cost) and r.cost < 1e3
     assert r.cost == pytest.approx(r.history[-1], rel=1e-12)
-    assert r.gains["psi"] == paper.gains.psi.model_dump()
+    # the paper's yaw gains, output limited to the hover yaw capability, conditional integration
+    psi = r.gains["psi"]
+    base = paper.gains.psi.model_dump()
+    assert {k: psi[k] for k in ("type", "kp", "ki", "kd")} == {
+        k: base[k] for k in ("type", "kp", "ki", "kd")}
+    assert psi["anti_windup"] == "conditional"
+    assert psi["output_limits"] == pytest.approx([-0.627, 0.627])
     assert r.gains["x"] == SPACES["classic"].gains(r.x)["x"]
     # the reported cost is the objective of the reported gains
-    total, _ = evaluate(r.gains, training)
+    total, _ = evaluate(r.gains, T._compiled_training("paper", "both"))
     assert total == pytest.approx(r.cost, rel=1e-12)
     GainsSpec.model_validate(r.gains)
 

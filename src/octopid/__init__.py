@@ -8,7 +8,11 @@ Quick use::
 The heavy modules (numba kernels, pydantic models) are imported on first use.
 """
 
+from ._numba_cache import configure as _configure_numba_cache
+
 __version__ = "0.1.0"
+
+_configure_numba_cache()  # before any module defines a cached numba function
 
 __all__ = ["simulate", "load_scenario", "Result", "ScenarioError", "__version__"]
 

@@ -9,9 +9,9 @@ saturated on its own (eq. 22).  Two modes:
 ``prioritized`` (mode 1, what flight stacks such as PX4 do)
     roll/pitch first, then collective thrust, then yaw: the roll/pitch demand is scaled by
     the largest factor alpha in [0, 1] for which some torque-free collective keeps every
-    rotor inside its limits; the thrust is then the demanded one if it fits torque-free,
-    else the closest one reachable when yaw torque is given up; yaw is finally the feasible
-    value closest to its demand.  Without saturation both modes return the same speeds.
+    rotor inside its limits; the collective is then the demanded one, moved only as far as
+    needed; yaw is finally scaled by the largest beta in [0, 1] that fits.  Without
+    saturation both modes return the same speeds.
 
 A failed rotor has its column removed from C_A before the pseudo-inverse is recomputed; it
 is commanded to 0 rad/s and produces nothing.
@@ -196,8 +196,10 @@ def _allocate(gamma, alloc, mode, w_out, u_rp, u_y, m0):
         flags |= SAT_ROLL_PITCH
         a_ok = 0.0
         a_bad = 1.0
-        for _ in range(40):
+        for _ in range(64):  # to the last bit: tiny input changes give tiny output changes
             mid = 0.5 * (a_ok + a_bad)
+            if mid == a_ok or mid == a_bad:
+                break
             sl, sh = _interval(mid, u_rp, 0.0, m0, m0, active, lo, hi, n)
             if sl <= sh:
                 a_ok = mid
@@ -205,23 +207,19 @@ def _allocate(gamma, alloc, mode, w_out, u_rp, u_y, m0):
                 a_bad = mid
         alpha = a_ok
         s_lo, s_hi = _interval(alpha, u_rp, 0.0, m0, m0, active, lo, hi, n)
-    # 2. thrust: the demand if it fits torque-free; otherwise the collective closest to it
-    #    for which SOME yaw torque keeps the rotors inside (yaw is given up for thrust)
+    # 2. thrust: the demand, moved only as far as the torque-free collective must.  Yaw is
+    #    never given up to gain thrust: with the paper's airframe the rotors make at most
+    #    +-0.63 N m of yaw at hover, and trading it for thrust let the vehicle spin up
+    #    (docs/model.md).
     s = T
-    if T < s_lo or T > s_hi:
-        s_ok = s_lo if T < s_lo else s_hi  # feasible with zero yaw
-        s_bad = T
-        for _ in range(40):
-            mid = 0.5 * (s_ok + s_bad)
-            yl, yh = _interval(alpha, u_rp, mid, m0, u_y, active, lo, hi, n)
-            if yl <= yh:
-                s_ok = mid
-            else:
-                s_bad = mid
-        s = s_ok
-        if abs(s - T) > 1e-9 * max(1.0, abs(T)):
-            flags |= SAT_THRUST
-    # 3. yaw: the feasible yaw torque closest to the demand
+    if s < s_lo:
+        s = s_lo
+        flags |= SAT_THRUST
+    elif s > s_hi:
+        s = s_hi
+        flags |= SAT_THRUST
+    # 3. yaw: the feasible yaw torque closest to the demand (the interval holds 0, so this
+    #    scales the demand by some beta in [0, 1])
     y_lo, y_hi = _interval(alpha, u_rp, s, m0, u_y, active, lo, hi, n)
     y = min(max(Y, y_lo), y_hi)
     if y != Y:

@@ -192,7 +192,6 @@ def render(report: CheckReport, console=None) -> None:
     """
     from rich.console import Console
     from rich.table import Table
-
     from rich.text import Text
 
     con = console if console is not None else Console(highlight=False)
@@ -457,7 +456,7 @@ def analyse_loop(controller: control.StateSpace, plant: control.StateSpace) -> d
     z = np.linalg.eigvals(np.asarray(cl.A, dtype=float)) if cl.nstates else np.zeros(0)
     mag = np.abs(z)
     max_abs = float(mag.max()) if mag.size else 0.0
-    with np.errstate(divide="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore"):  # a pole at z = 0 maps to -inf
         s = np.log(z.astype(complex)) / ts
     max_re = float(np.max(s.real)) if s.size else -math.inf
     res = {
@@ -548,6 +547,22 @@ def _lp_extreme(C, row, sign, fixed_rows, fixed_vals, bounds, scale):
     if res.status != 0:
         return None, None
     return float(sign * (Cs[row] @ res.x)), res.x * scale
+
+
+def hover_moment_capability(airframe, failed=()) -> dict[str, tuple[float, float]]:
+    """The largest negative and positive roll, pitch and yaw moments (N m) the rotors can
+    make while holding hover thrust with the other two moments zero (linear programs over
+    U = w^2 in the rotor limits).  ``failed``: 0-based failed rotors."""
+    bounds, umax = _rotor_bounds(airframe, failed)
+    C = np.asarray(airframe.effectiveness, dtype=float)
+    out = {}
+    for name, row in (("roll", 1), ("pitch", 2), ("yaw", 3)):
+        fixed = [0, *[r for r in (1, 2, 3) if r != row]]
+        vals = [airframe.weight_N, 0.0, 0.0]
+        pos, _ = _lp_extreme(C, row, 1.0, fixed, vals, bounds, umax)
+        neg, _ = _lp_extreme(C, row, -1.0, fixed, vals, bounds, umax)
+        out[name] = (-neg if neg is not None else 0.0, pos if pos is not None else 0.0)
+    return out
 
 
 def _thrust_findings(sc, data, findings):
@@ -643,7 +658,6 @@ def _thrust_findings(sc, data, findings):
 def _moment_findings(sc, data, findings, bounds, umax):
     af = sc.airframe.airframe
     W = af.weight_N
-    C = np.asarray(af.effectiveness, dtype=float)
     lim = sc.limits
     axes = (("roll", 1, "u_phi", lim.u_phi_Nm), ("pitch", 2, "u_theta", lim.u_theta_Nm),
             ("yaw", 3, "u_psi", lim.u_psi_Nm))
@@ -651,14 +665,9 @@ def _moment_findings(sc, data, findings, bounds, umax):
     from .allocation import allocate_detailed
 
     failed = tuple(k - 1 for k in sc.airframe.failed_rotors)
+    capability = hover_moment_capability(af, failed)
     for name, row, uname, (umin, umax_t) in axes:
-        others = [r for r in (1, 2, 3) if r != row]
-        fixed = [0, *others]
-        vals = [W, 0.0, 0.0]
-        pos, _ = _lp_extreme(C, row, 1.0, fixed, vals, bounds, umax)
-        neg, _ = _lp_extreme(C, row, -1.0, fixed, vals, bounds, umax)
-        pos = pos if pos is not None else 0.0
-        neg = -neg if neg is not None else 0.0  # as a signed (negative) moment
+        neg, pos = capability[name]  # neg as a signed (negative) moment
         # what the mixer (eq. 20-22) makes of a demand at the Table-4 limit
         tau = np.zeros(3)
         tau[row - 1] = umax_t

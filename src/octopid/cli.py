@@ -140,8 +140,9 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--generations", type=_positive_int, default=25,
                    help="differential-evolution generations after the initial one (default 25)")
     t.add_argument("--workers", type=_positive_int, default=2, help="processes (default 2)")
-    t.add_argument("--allocation", choices=("clip", "prioritized"), default="clip",
-                   help="mixer used while tuning (default clip, the paper's)")
+    t.add_argument("--allocation", choices=("both", "clip", "prioritized"), default="both",
+                   help="mixer(s) of the training flights (default both: each flight is flown "
+                        "with the paper's clip and with prioritized)")
     t.add_argument("--name", default=None, help="preset name (default <base>-tuned)")
     t.add_argument("--out", type=Path, default=None, metavar="FILE",
                    help="where to write the preset (default out/tune/<name>.toml)")

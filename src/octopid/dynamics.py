@@ -134,22 +134,33 @@ def _derivative(s, w, plant, out):
     _rigid_body(s, f, tx, ty, tz, plant, out)
 
 
-@njit(cache=True)
-def _rk4_const(s, f, tx, ty, tz, plant, dt, out, k1, k2, k3, k4, tmp):
-    """One classical RK4 step with a constant wrench; result written to ``out``."""
-    _rigid_body(s, f, tx, ty, tz, plant, k1)
+@njit(cache=True, inline="always")
+def _rk4(s, w0, wh, w1, plant, dt, out, k1, k2, k3, k4, tmp):
+    """Classical RK4 with the wrench given at the stage times 0, dt/2 and dt.
+
+    ``w0``, ``wh``, ``w1`` are ``(f_T, tau_phi, tau_theta, tau_psi)`` tuples; the result is
+    written to ``out``.
+    """
+    _rigid_body(s, w0[0], w0[1], w0[2], w0[3], plant, k1)
     for i in range(12):
         tmp[i] = s[i] + 0.5 * dt * k1[i]
-    _rigid_body(tmp, f, tx, ty, tz, plant, k2)
+    _rigid_body(tmp, wh[0], wh[1], wh[2], wh[3], plant, k2)
     for i in range(12):
         tmp[i] = s[i] + 0.5 * dt * k2[i]
-    _rigid_body(tmp, f, tx, ty, tz, plant, k3)
+    _rigid_body(tmp, wh[0], wh[1], wh[2], wh[3], plant, k3)
     for i in range(12):
         tmp[i] = s[i] + dt * k3[i]
-    _rigid_body(tmp, f, tx, ty, tz, plant, k4)
+    _rigid_body(tmp, w1[0], w1[1], w1[2], w1[3], plant, k4)
     h6 = dt / 6.0
     for i in range(12):
         out[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True)
+def _rk4_const(s, f, tx, ty, tz, plant, dt, out, k1, k2, k3, k4, tmp):
+    """One classical RK4 step with a constant wrench; result written to ``out``."""
+    w = (f, tx, ty, tz)
+    _rk4(s, w, w, w, plant, dt, out, k1, k2, k3, k4, tmp)
 
 
 @njit(cache=True)
@@ -163,26 +174,12 @@ def _rk4_lag(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf):
     tau = plant[P_TAU_MOTOR]
     e_half = math.exp(-0.5 * dt / tau)
     e_full = e_half * e_half
-    f0, x0, y0, z0 = _wrench(plant, w0)
+    wr0 = _wrench(plant, w0)  # before w_out is written: w_out may be w0 itself
     for k in range(n):
         wbuf[k] = w_cmd[k] + (w0[k] - w_cmd[k]) * e_half
-    fh, xh, yh, zh = _wrench(plant, wbuf)
-    for k in range(n):
         w_out[k] = w_cmd[k] + (w0[k] - w_cmd[k]) * e_full
-    f1, x1, y1, z1 = _wrench(plant, w_out)
-    _rigid_body(s, f0, x0, y0, z0, plant, k1)
-    for i in range(12):
-        tmp[i] = s[i] + 0.5 * dt * k1[i]
-    _rigid_body(tmp, fh, xh, yh, zh, plant, k2)
-    for i in range(12):
-        tmp[i] = s[i] + 0.5 * dt * k2[i]
-    _rigid_body(tmp, fh, xh, yh, zh, plant, k3)
-    for i in range(12):
-        tmp[i] = s[i] + dt * k3[i]
-    _rigid_body(tmp, f1, x1, y1, z1, plant, k4)
-    h6 = dt / 6.0
-    for i in range(12):
-        out[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+    _rk4(s, wr0, _wrench(plant, wbuf), _wrench(plant, w_out), plant, dt, out,
+         k1, k2, k3, k4, tmp)
 
 
 @njit(cache=True)

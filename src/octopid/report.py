@@ -236,7 +236,9 @@ def _run_metrics(preset: str, ov: dict) -> dict:
     e = np.linalg.norm(r.ref[:, :3] - r.state[:, :3], axis=1)
     itae = float(np.trapezoid(r.t * e, r.t))
     tilt = float(np.max(np.abs(r.state[:, 6:8])) * _DEG)
+    psi_err = float(np.max(np.abs(r.errors()["psi"])) * _DEG)
     return {"status": r.status, "t_end": float(r.t[-1]), "rms_3d": m["rms_3d"],
+            "max_psi_error_deg": psi_err,
             "rms_3d_after_10s": m["rms_3d_after_10s"], "itae_3d": itae, "max_3d": m["max_3d"],
             "peak_tilt_deg": tilt, "effort": m["control_effort"],
             "rotor_sat": m["saturation"]["rotor"], "result": r}
@@ -260,10 +262,22 @@ ENVELOPE = (
     ("helix radius 3 m (paper)", {}),
     ("helix radius 5 m", {"trajectory.radius": 5.0, "initial.position_m": [0.0, 5.0, 0.0]}),
     ("helix radius 8 m", {"trajectory.radius": 8.0, "initial.position_m": [0.0, 8.0, 0.0]}),
+    ("helix f 0.03 Hz", {"trajectory.frequency_hz": 0.03}),
+    ("helix f 0.04 Hz", {"trajectory.frequency_hz": 0.04}),
     ("helix f 0.05 Hz", {"trajectory.frequency_hz": 0.05}),
     ("helix f 0.1 Hz", {"trajectory.frequency_hz": 0.1}),
     ("helix climb 0.5 m/s", {"trajectory.climb_rate_m_s": 0.5}),
     ("helix from the origin (3 m initial offset)", {"initial.position_m": [0.0, 0.0, 0.0]}),
+    ("hover, 1.5 m offset", {"trajectory": {"kind": "hover", "position_m": [0.0, 0.0, 2.0]},
+                             "initial.position_m": [1.0, -1.0, 1.5], "timing.duration_s": 20.0}),
+    ("hover, 3 m offset", {"trajectory": {"kind": "hover", "position_m": [0.0, 0.0, 2.0]},
+                           "initial.position_m": [2.0, -2.0, 1.0], "timing.duration_s": 20.0}),
+    ("step 1 m in x, y, z", {"trajectory": {"kind": "step", "start_m": [0.0, 0.0, 0.0],
+                                            "target_m": [1.0, 1.0, 1.0], "t_step_s": 1.0},
+                             "initial.position_m": [0.0, 0.0, 0.0], "timing.duration_s": 20.0}),
+    ("step 2 m in x, y, z", {"trajectory": {"kind": "step", "start_m": [0.0, 0.0, 0.0],
+                                            "target_m": [2.0, 2.0, 2.0], "t_step_s": 1.0},
+                             "initial.position_m": [0.0, 0.0, 0.0], "timing.duration_s": 20.0}),
 )
 
 
@@ -353,7 +367,9 @@ def reproduce(out_dir, progress: Callable[[str], None] | None = None,
         data["sweep_tuned"] = sw_t
         # 4. envelope
         lines += [f"### Envelope of `{tuned}` (target: 3D RMS < 5 cm after 10 s, no divergence)",
-                  ""]
+                  "", "For the hover and step cases the 3D RMS after 10 s measures how well the "
+                  "vehicle has settled by then; `max psi error` shows what the yaw loop (the "
+                  "paper's classic PID, lowest mixer priority) does meanwhile.", ""]
         env_rows = []
         data["envelope"] = {}
         for alloc in ("clip", "prioritized"):
@@ -362,13 +378,15 @@ def reproduce(out_dir, progress: Callable[[str], None] | None = None,
             for e in env:
                 ok = e["status"] == "ok" and (e["rms_3d_after_10s"] or 1e9) < 0.05
                 env_rows.append([e["case"], alloc, e["status"], _fmt(e["rms_3d_after_10s"], "m"),
-                                 _fmt(e["peak_tilt_deg"], "deg"),
+                                 _fmt(e["max_3d"], "m"), _fmt(e["peak_tilt_deg"], "deg"),
+                                 _fmt(e["max_psi_error_deg"], "deg"),
                                  f"{100 * (e['rotor_sat'] or 0):.1f}%",
                                  "yes" if ok else "no"])
             if progress:
                 progress(f"envelope {alloc}")
-        lines += _md_table(["case", "mixer", "status", "3D RMS after 10 s", "peak tilt",
-                            "rotor at limit", "meets target"], env_rows) + [""]
+        lines += _md_table(["case", "mixer", "status", "3D RMS after 10 s", "max 3D error",
+                            "peak tilt", "max psi error", "rotor at limit", "meets target"],
+                           env_rows) + [""]
         # 5. expert versus classic
         configs = {
             "paper (expert, Tables 2-3)": ("paper", {}),
@@ -389,15 +407,16 @@ def reproduce(out_dir, progress: Callable[[str], None] | None = None,
                     cname, sname, alloc,
                     m["status"] if m["status"] == "ok" else f"diverged {m['t_end']:.1f} s",
                     _fmt(m["rms_3d"], "m"), _fmt(m["itae_3d"], "m s^2"), _fmt(m["max_3d"], "m"),
-                    _fmt(m["peak_tilt_deg"], "deg"), _fmt(m["effort"]),
-                    f"{100 * (m['rotor_sat'] or 0):.1f}%"])
+                    _fmt(m["peak_tilt_deg"], "deg"), _fmt(m["max_psi_error_deg"], "deg"),
+                    _fmt(m["effort"]), f"{100 * (m['rotor_sat'] or 0):.1f}%"])
         lines += ["### Expert versus classic", "",
                   "Same airframe, limits and evaluation flights; `rules off` keeps the tuned "
                   "kp, ki, kd and replaces each Expert PID by the classic PID with those gains. "
                   "Effort is the integral of sum_k (w_k - w_hover)^2 dt in rad^2/s; ITAE of the "
                   "3D position error.", ""]
         lines += _md_table(["controller", "flight", "mixer", "status", "3D RMSE", "ITAE",
-                            "max error", "peak tilt", "effort", "rotor at limit"], cmp_rows)
+                            "max error", "peak tilt", "max psi error", "effort",
+                            "rotor at limit"], cmp_rows)
         lines += [""]
     lines += [f"Generated in {time.perf_counter() - t0:.0f} s.", "", END]
     md = out / "reproduction.md"

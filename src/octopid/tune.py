@@ -13,7 +13,12 @@ ratios 120:100:80:60); k5 = 1 so that kp, ki, kd are the gains near equilibrium;
 in Tables 2-3.
 ``classic`` (9 parameters): kp, ki, kd per loop group, every loop a classic PID.
 
-Objective (lower is better), summed over the training scenarios (``TRAINING``):
+The yaw loop keeps the paper's classic PID gains, its output limited to the yaw moment the
+rotors can make at hover (``octopid check``) with conditional integration; the attitude
+PIDs take their derivative on the measurement (no kick when phi_d / theta_d jump).
+
+Objective (lower is better), summed over the training scenarios (``TRAINING``), each flown
+with the paper's ``clip`` mixer and with the ``prioritized`` one:
 
     J_s = ITAE_3d / (T^2 / 2)            time-weighted mean 3D position error, m
         + 0.2 * rotor saturation share  (time with a rotor at a limit)
@@ -63,6 +68,8 @@ class Space:
                                     ("alt", ("z",), 10.0, 1.0),
                                     ("att", ("phi", "theta"), math.pi / 18, math.pi / 180)):
             g = {"kp": v[f"{group}.kp"], "ki": v[f"{group}.ki"], "kd": v[f"{group}.kd"]}
+            if group == "att":  # no derivative kick when the navigation loop moves phi_d
+                g["derivative_on"] = "measurement"
             if self.expert:
                 k1 = v[f"{group}.k1"]
                 c1 = v[f"{group}.C1"]
@@ -113,10 +120,28 @@ TRAINING = (
 
 
 def _compiled_training(base: str, allocation: str):
+    """The training flights, each with the paper's ``clip`` mixer and/or ``prioritized``."""
     from .scenario import load_scenario
 
-    return [(label, load_scenario(base, {**ov, "allocation.mode": allocation}).compile())
-            for label, ov in TRAINING]
+    modes = ("clip", "prioritized") if allocation == "both" else (allocation,)
+    return [(f"{label} ({mode})" if len(modes) > 1 else label,
+             load_scenario(base, {**ov, "allocation.mode": mode}).compile())
+            for label, ov in TRAINING for mode in modes]
+
+
+def psi_gains(base: str) -> dict:
+    """The base scenario's yaw PID (the paper's classic 7/6/6) with its output limited to the
+    yaw moment the rotors can make at hover and conditional integration, so that a yaw
+    demand the mixer cannot meet does not wind the integrator up."""
+    from .check import hover_moment_capability
+    from .scenario import load_scenario
+
+    sc = load_scenario(base)
+    lo, hi = hover_moment_capability(sc.airframe.airframe,
+                                     [k - 1 for k in sc.airframe.failed_rotors])["yaw"]
+    g = sc.gains.psi.model_dump()
+    g.update(output_limits=[float(f"{lo:.3g}"), float(f"{hi:.3g}")], anti_windup="conditional")
+    return g
 
 
 def scenario_cost(logs, rows, status, c) -> float:
@@ -162,9 +187,7 @@ _W: dict = {}
 def _init(base, space_name, allocation):
     _W["space"] = SPACES[space_name]
     _W["training"] = _compiled_training(base, allocation)
-    from .scenario import load_scenario
-
-    _W["psi"] = load_scenario(base).gains.psi.model_dump()
+    _W["psi"] = psi_gains(base)
 
 
 def objective(x) -> float:
@@ -189,7 +212,7 @@ class TuneResult:
 
 
 def tune(space="expert", base="paper", seed=0, maxiter=25, popsize=None, workers=2,
-         allocation="clip", evaluations=None,
+         allocation="both",
          progress: Callable[[int, float], None] | None = None) -> TuneResult:
     """Differential evolution (scipy) on the objective above.
 

@@ -41,7 +41,7 @@ from .axis import (
 )
 from .axis import M1 as _M1
 from .axis import M2 as _M2
-from .pid import _check_ts, _clip, _commit, _measurement, _pid_parts, _pushes_into_limit
+from .pid import PID, _check_ts, _clip, _commit, _pid_parts, _pushes_into_limit
 
 __all__ = ["ExpertPID"]
 
@@ -194,7 +194,7 @@ def _expert_update(par, st, e, y, ts):
     return u
 
 
-class ExpertPID:
+class ExpertPID(PID):
     """Expert PID controller of the paper (Sec. 3.1, eq. 11-17, Algorithm 1).
 
     A thin wrapper around the compiled kernel :func:`_expert_update`.
@@ -281,6 +281,8 @@ class ExpertPID:
         self.derivative_on = derivative_on
         self.state = new_state()
 
+    _kernel = staticmethod(_expert_update)
+
     @property
     def rule(self) -> int:
         """Rule that set ``u`` on the last update (0: none, ``u = u(t-1)``)."""
@@ -290,33 +292,6 @@ class ExpertPID:
     def tier(self) -> int:
         """Rule-1 tier (1..4) of the last update when ``rule == 1``, else 0."""
         return int(self.state[TIER])
-
-    def update(self, e, y=None) -> float:
-        """Advance one sample and return ``u(t)``.
-
-        Parameters
-        ----------
-        e : float
-            Tracking error ``e(t) = r(t) - y(t)``.
-        y : float, optional
-            Measurement ``y(t)``; required only with ``derivative_on="measurement"``.
-
-        Returns
-        -------
-        float
-            Saturated control output.
-
-        Raises
-        ------
-        ValueError
-            If ``y`` is missing while ``derivative_on="measurement"``.
-        """
-        yv = _measurement(y, self.derivative_on)
-        return float(_expert_update(self.params, self.state, float(e), yv, self.ts))
-
-    def reset(self) -> None:
-        """Clear the history, the integral, ``u(t-1)``, ``rule`` and ``tier`` (in place)."""
-        self.state[:] = 0.0
 
     def __repr__(self) -> str:
         p = self.params

@@ -227,6 +227,9 @@ class PID:
         self.derivative_on = derivative_on
         self.state = new_state()
 
+    #: the compiled kernel this class wraps (ExpertPID overrides it)
+    _kernel = staticmethod(_pid_update)
+
     def update(self, e, y=None) -> float:
         """Advance one sample and return ``u(t)``.
 
@@ -248,10 +251,10 @@ class PID:
             If ``y`` is missing while ``derivative_on="measurement"``.
         """
         yv = _measurement(y, self.derivative_on)
-        return float(_pid_update(self.params, self.state, float(e), yv, self.ts))
+        return float(self._kernel(self.params, self.state, float(e), yv, self.ts))
 
     def reset(self) -> None:
-        """Clear the history, the integral and ``u(t-1)`` (in place; ``params`` unchanged)."""
+        """Clear the history, the integral, ``u(t-1)`` and the rule record (in place)."""
         self.state[:] = 0.0
 
     def __repr__(self) -> str:
