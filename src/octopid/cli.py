@@ -372,7 +372,9 @@ def _cmd_tune(args) -> int:
     command = (f"octopid tune --space {args.space} --base {args.base} --seed {args.seed} "
                f"--generations {args.generations} --allocation {args.allocation}")
     desc = (f"The paper's airframe, limits and rule structure with gains tuned by octopid tune "
-            f"(space {args.space}, seed {args.seed})")
+            f"(space {args.space}, seed {args.seed})" if args.space == "expert" else
+            f"The paper's airframe and limits, every loop a classic PID, gains tuned by octopid "
+            f"tune with the same budget (space {args.space}, seed {args.seed})")
     out = args.out if args.out is not None else Path("out") / "tune" / f"{name}.toml"
     with atomic_write(out) as fh:
         fh.write(to_toml(res, name, desc, command))

@@ -291,7 +291,8 @@ def to_toml(result: TuneResult, name: str, description: str, command: str) -> st
             "helix frequency 0.02 Hz and climb 0.1 m/s from t = 0: the paper prints no numbers",
             "the vehicle starts at rest on the helix start point (0, 3, 0)",
             f"gains tuned by octopid tune (space {result.space}, seed {result.seed}); "
-            "airframe, limits and rule structure of the paper",
+            + ("airframe, limits and rule structure of the paper" if result.space == "expert"
+               else "airframe and limits of the paper, every loop a classic PID"),
         ],
         "gains": {axis: {k: _round(v) for k, v in result.gains[axis].items()
                          if not (isinstance(v, float) and math.isinf(v))
