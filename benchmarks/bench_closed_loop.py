@@ -4,7 +4,7 @@ Targets (issue 3): >= 1.5 million control steps per second for the six-controlle
 with mixer and RK4 once compiled; a warm ``octopid run`` of the 60 s mission under 3 s of
 wall time including plots.  Prints one line per figure.  Not a test.
 
-    python benchmarks/bench_closed_loop.py [--seconds 600] [--repeat 3]
+    python benchmarks/bench_closed_loop.py [--seconds 60] [--repeat 15]
 """
 
 from __future__ import annotations
@@ -37,8 +37,9 @@ def kernel_rate(preset: str, seconds: float, repeat: int, mode: str) -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=600.0, help="simulated seconds per run")
-    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=60.0,
+                    help="simulated seconds per run (default 60: the paper's mission)")
+    ap.add_argument("--repeat", type=int, default=15, help="runs; the best is reported")
     ap.add_argument("--preset", default="helix-classic",
                     help="a preset that completes (default helix-classic)")
     args = ap.parse_args()

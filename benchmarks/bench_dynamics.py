@@ -45,16 +45,22 @@ def _case():
     return af, s0, w
 
 
+CHUNK = 20_000  # 2 s of flight at dt = 1e-4: the uneven rotors would tumble the airframe
+# over a longer run, and sin/cos of ever-growing angles then measure range reduction
+
+
 def bench_open_loop(steps: int, repeat: int) -> float:
     af, s0, w = _case()
     open_loop(s0, w, af, 1e-4, 10, 10)  # warm-up: compile or load from the cache
+    n_chunks = max(1, steps // CHUNK)
     best = float("inf")
     for _ in range(repeat):
         t0 = time.perf_counter()
-        out = open_loop(s0, w, af, 1e-4, steps, steps)
+        for _ in range(n_chunks):
+            out = open_loop(s0, w, af, 1e-4, CHUNK, CHUNK)
         best = min(best, time.perf_counter() - t0)
     assert out.shape == (2, 12) and np.all(np.isfinite(out))
-    return steps / best
+    return n_chunks * CHUNK / best
 
 
 def bench_derivative(calls: int, repeat: int) -> float:
