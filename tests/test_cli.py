@@ -489,6 +489,12 @@ def assert_complete_or_absent(out: Path):
         if path.suffix == ".png":
             assert path.stem in FIGURES
             assert_png(path)
+        elif path.suffix == ".svg":
+            assert path.stem in FIGURES
+            assert path.read_text().rstrip().endswith("</svg>")
+        elif path.suffix == ".pdf":
+            assert path.stem in FIGURES
+            assert path.read_bytes().rstrip().endswith(b"%%EOF")
         elif path.suffix == ".json":
             assert path.name == "metrics.json"
             json.loads(path.read_text())
@@ -508,7 +514,9 @@ def assert_complete_or_absent(out: Path):
 
 
 def start_helix(out: Path, cwd: Path) -> subprocess.Popen:
-    return subprocess.Popen([*CLI, "run", "helix-classic", "--out", str(out)], cwd=cwd, env=env(),
+    # three formats: the figures take a few seconds, a window wide enough to interrupt in
+    return subprocess.Popen([*CLI, "run", "helix-classic", "--out", str(out),
+                             "--format", "png,svg,pdf"], cwd=cwd, env=env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                             start_new_session=True)
 

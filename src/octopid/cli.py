@@ -194,10 +194,15 @@ def _in_child(fn):
     if pid == 0:  # child: never returns into the caller's code
         import signal
 
-        def stop(signum, frame):  # SIGTERM from the parent: unwind so temp files are removed
+        def stop(signum, frame):
+            # SIGTERM from the parent or Ctrl-C: unwind once so that temporary files are
+            # removed; a second signal must not interrupt that clean-up
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+            signal.signal(signal.SIGTERM, signal.SIG_IGN)
             raise KeyboardInterrupt
 
         signal.signal(signal.SIGTERM, stop)
+        signal.signal(signal.SIGINT, stop)
         code = 1
         try:
             os.close(r)

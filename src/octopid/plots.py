@@ -684,7 +684,7 @@ def plot_comparison(
     ----------
     results : mapping of str to Result
         Runs by legend label (at least one).  The reference drawn (black dashed) is that of
-        the first run.  A diverged run is marked by a vertical line in its colour at its
+        the longest run.  A diverged run is marked by a vertical line in its colour at its
         divergence time and "(diverged)" in its label.
     out_dir : str or path-like
         Output directory, created if missing.
@@ -712,7 +712,7 @@ def plot_comparison(
         raise ValueError("plot_comparison: results is empty; expected at least one run")
     out = _prepare_dir(out_dir)
     runs = {str(k): _Run(v) for k, v in results.items()}
-    first = next(iter(runs.values()))
+    first = max(runs.values(), key=lambda d: d.n)  # the longest run carries the reference
     spans = [(float(d.t[0]), float(d.t[-1])) for d in runs.values() if d.n]
     t_lo = min((a for a, _ in spans), default=0.0)
     t_hi = max((b for _, b in spans), default=0.0)
