@@ -518,7 +518,13 @@ def start_helix(out: Path, cwd: Path) -> subprocess.Popen:
     return subprocess.Popen([*CLI, "run", "helix-classic", "--out", str(out),
                              "--format", "png,svg,pdf"], cwd=cwd, env=env(),
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            start_new_session=True)
+                            start_new_session=True, preexec_fn=_default_sigint)
+
+
+def _default_sigint():
+    # a runner started in the background (`cmd &` in a script) ignores SIGINT, and an
+    # ignored signal stays ignored across exec: Python would then install no Ctrl-C handler
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def wait_for_entry(p: subprocess.Popen, out: Path, prefix: tuple[str, ...], timeout=60.0):
