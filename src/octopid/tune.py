@@ -216,10 +216,12 @@ def tune(space="expert", base="paper", seed=0, maxiter=25, popsize=None, workers
          progress: Callable[[int, float], None] | None = None) -> TuneResult:
     """Differential evolution (scipy) on the objective above.
 
-    ``popsize`` defaults to 144 / n_params individuals per parameter... so that the expert and
-    the classic space get the same number of evaluations per generation (144); ``maxiter``
-    generations follow the initial one.  ``workers`` processes evaluate in parallel.
-    Deterministic for a given seed.
+    ``popsize`` (individuals per parameter) defaults to ``144 / n_params``, so the expert
+    (18 parameters) and the classic (9) space get the same population; with the Sobol
+    initialisation scipy rounds it up to a power of two (256), and both spaces run the same
+    number of evaluations: 256 x (1 + ``maxiter``) = 6656 for 25 generations.  ``workers``
+    processes evaluate in parallel (``allocation="both"`` flies every training flight with
+    both mixers).  Deterministic for a given seed.
     """
     from scipy.optimize import differential_evolution
 
