@@ -2,88 +2,13 @@
 
 The numerics are compiled numba kernels over packed float64 rows (see :mod:`.axis`); the
 classes :class:`PID` and :class:`ExpertPID` are thin wrappers that call the same kernels.
+Everything :mod:`.axis` exports (the row layout constants, ``axis_update``, the pack
+functions) is re-exported here.
 """
 
-from .axis import (
-    AW,
-    C1,
-    C2,
-    C3,
-    C4,
-    DERIV,
-    E1,
-    E2,
-    EI,
-    EPS,
-    ILIM,
-    K1,
-    K2,
-    K3,
-    K4,
-    K5,
-    KD,
-    KI,
-    KP,
-    M1,
-    M2,
-    NPAR,
-    NST,
-    NSTEP,
-    RESOLUTION,
-    RULE,
-    RULE3,
-    TIER,
-    TYPE,
-    UMAX,
-    UMIN,
-    UPREV,
-    YPREV,
-    axis_update,
-    new_state,
-    pack_classic,
-    pack_expert,
-)
+from . import axis as _axis
+from .axis import *  # noqa: F403  (the row layout: one list, axis.__all__)
 from .expert import ExpertPID
 from .pid import PID
 
-__all__ = [
-    "PID",
-    "ExpertPID",
-    "axis_update",
-    "pack_classic",
-    "pack_expert",
-    "new_state",
-    "NPAR",
-    "NST",
-    "TYPE",
-    "KP",
-    "KI",
-    "KD",
-    "UMIN",
-    "UMAX",
-    "DERIV",
-    "AW",
-    "ILIM",
-    "M1",
-    "M2",
-    "C1",
-    "C2",
-    "C3",
-    "C4",
-    "K1",
-    "K2",
-    "K3",
-    "K4",
-    "K5",
-    "EPS",
-    "RESOLUTION",
-    "RULE3",
-    "E1",
-    "E2",
-    "EI",
-    "UPREV",
-    "NSTEP",
-    "YPREV",
-    "RULE",
-    "TIER",
-]
+__all__ = ["PID", "ExpertPID", *_axis.__all__]
