@@ -45,6 +45,16 @@ def _positive_int(text):
     return v
 
 
+def _scenario_args(parser) -> None:
+    """The scenario (file or preset) and its --set overrides, shared by run and check."""
+    parser.add_argument("scenario", metavar="SCENARIO_OR_PRESET")
+    parser.add_argument("--set", dest="overrides", action="append", default=[],
+                        metavar="KEY=VALUE",
+                        help="override a scenario value with a dotted key, e.g. --set "
+                             "gains.x.kp=5 --set trajectory.radius=5 (repeatable; values in "
+                             "TOML syntax)")
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = _Parser(
         prog="octopid",
@@ -70,10 +80,7 @@ def build_parser() -> argparse.ArgumentParser:
             "when and why, and still writes what it has."
         ),
     )
-    r.add_argument("scenario", metavar="SCENARIO_OR_PRESET")
-    r.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario value with a dotted key, e.g. --set gains.x.kp=5 "
-                        "--set trajectory.radius=5 (repeatable; values in TOML syntax)")
+    _scenario_args(r)
     r.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default: out/<scenario name>)")
     r.add_argument("--format", dest="formats", type=_formats, default=("png",),
@@ -99,9 +106,7 @@ def build_parser() -> argparse.ArgumentParser:
             "nothing is blocking, 1 otherwise."
         ),
     )
-    c.add_argument("scenario", metavar="SCENARIO_OR_PRESET")
-    c.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                   help="override a scenario value (as for run)")
+    _scenario_args(c)
     c.add_argument("--json", type=Path, default=None, metavar="FILE",
                    help="also write the full report (every number) as JSON")
 
