@@ -28,25 +28,39 @@ REFERENCE = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "bench
 WORLD = ["wind.mean_m_s=[2, 0, 0]", "wind.turbulence='light'", "sensors.profile='mems-imu'"]
 
 
-def kernel_rate(preset: str, seconds: float, repeat: int, mode: str, extra=()) -> float:
+def _timed(fn):
+    """(steps, wall s, CPU s of this process) of ``fn()``, which returns its steps."""
+    w0, c0 = time.perf_counter(), time.process_time()
+    steps = fn()
+    return steps, time.perf_counter() - w0, time.process_time() - c0
+
+
+def rates(reference_loop, preset: str, seconds: float, repeat: int, mode: str, extra=()):
+    """Best (wall, CPU) control steps/s of octopid's kernel and of the reference loop, the two
+    measured alternately in this process (``repeat`` rounds)."""
     sc = octopid.load_scenario(preset, [f"timing.duration_s={seconds}",
                                         f"allocation.mode='{mode}'", *extra])
     b = sc.compile().bundle
     run_bundle(b._replace(n_steps=10))  # compile / load cache
-    best = float("inf")
-    rows = 0
+    ref = reference_loop
+    ref.run(0.01, 0.001, 3.0, 0.02, 0.1, ref.CA, ref.CA_PINV)
+    best = {"kernel": [0.0, 0.0], "reference": [0.0, 0.0]}
     for _ in range(repeat):
-        t0 = time.perf_counter()
-        _, rows, status = run_bundle(b)
-        best = min(best, time.perf_counter() - t0)
-    return rows / best
+        for name, fn in (("reference", lambda: ref.run(seconds, 0.001, 3.0, 0.02, 0.1, ref.CA,
+                                                        ref.CA_PINV)[0]),
+                         ("kernel", lambda: run_bundle(b)[1])):
+            steps, wall, cpu = _timed(fn)
+            best[name][0] = max(best[name][0], steps / wall)
+            best[name][1] = max(best[name][1], steps / max(cpu, 1e-9))
+    return best["kernel"], best["reference"]
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0,
                     help="simulated seconds per run (default 60: the paper's mission)")
-    ap.add_argument("--repeat", type=int, default=15, help="runs; the best is reported")
+    ap.add_argument("--repeat", type=int, default=15,
+                    help="rounds (a reference run and a kernel run each); the best is reported")
     ap.add_argument("--preset", default="helix-classic",
                     help="a preset that completes (default helix-classic)")
     ap.add_argument("--reference", default=REFERENCE,
@@ -60,13 +74,16 @@ def main() -> None:
     cases = [(args.preset, "clip", (), "features off"), (args.preset, "prioritized", (), "features off"),
              ("paper-tuned", "clip", (), "expert, features off"),
              (args.preset, "clip", WORLD, "wind + drag + sensors")]
+    load = " / ".join(f"{v:.1f}" for v in os.getloadavg())
+    print(f"load average {load} on {os.cpu_count()} CPUs; rates per second of wall time and "
+          "per CPU-second of this process (the time it had a core), best of the rounds")
     for preset, mode, extra, label in cases:
-        ref = reference_loop.rate(seconds=args.seconds, repeat=3)
-        rate = kernel_rate(preset, args.seconds, args.repeat, mode, extra)
-        ref = max(ref, reference_loop.rate(seconds=args.seconds, repeat=3))
+        (rate, rate_cpu), (ref, ref_cpu) = rates(reference_loop, preset, args.seconds,
+                                                 args.repeat, mode, extra)
         print(f"closed loop ({preset}, {mode}, {label}): {rate / 1e6:.2f} M control steps/s, "
               f"reference loop {ref / 1e6:.2f} M/s, ratio {rate / ref:.2f} "
-              f"({rate * 1e-3:.0f}x real time at ts = 1 ms)")
+              f"({rate * 1e-3:.0f}x real time at ts = 1 ms); per CPU-second "
+              f"{rate_cpu / 1e6:.2f} M against {ref_cpu / 1e6:.2f} M, ratio {rate_cpu / ref_cpu:.2f}")
 
     if args.no_cli:
         return

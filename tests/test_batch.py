@@ -29,6 +29,9 @@ WORLD = {"wind.mean_m_s": [2.0, 0.0, 0.0], "wind.turbulence": "moderate",
 WORLD_FLIGHTS = [
     ("octo-x-rotor-out", {**WORLD, "seed": 1}),
     ("octo-x-rotor-out", {**WORLD, "seed": 2}),
+    # a hard touchdown by construction: 6 m/s down from 1 m, in the same world
+    ("octo-x-rotor-out", {**WORLD, "seed": 5, "initial.position_m": [0.0, 3.0, 1.0],
+                          "initial.velocity_m_s": [0.0, 0.0, -6.0]}),
     ("octo-x-rotor-out", {**WORLD, "seed": 2, "wind.mean_m_s.1": -3.0, "faults.0.t_s": 1.0}),
     ("octo-x-rotor-out", {**WORLD, "seed": 3, "faults.0.detection_delay_s": "never",
                           "airframe.speed_max_rpm": 3300.0}),
@@ -101,7 +104,7 @@ def test_world_flights_batch_equals_single_runs():
         assert outcomes[f] == res.status and r.rows[f] == res.n
         if res.status != "crashed":  # a crash ends at the touchdown state, after the last row
             assert np.array_equal(r.state[f], res.state[-1])
-    assert outcomes.count("ok") >= 3 and "crashed" in outcomes  # seed 2 lands hard
+    assert outcomes.count("ok") >= 3 and outcomes[2] == "crashed"
 
 
 @pytest.mark.parametrize("preset", ["helix-se3", "helix-lqr"])

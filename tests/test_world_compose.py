@@ -28,7 +28,7 @@ def _loop(plant, wp, ap, fp, sp, gp, s0, w_cmd, n_steps, substeps, rng_w, rng_s,
     tmp = np.empty(12)
     w_plant = np.empty(n)
     w3 = np.empty(3)
-    out6 = np.empty(6)
+    out6 = np.empty(aero.AO_SIZE)
     meas = np.empty(12)
     h = TS / substeps
     wind._wind_init(wp, ws, rng_w)

@@ -48,7 +48,13 @@ def test_kernel_wind_is_the_wind_model_series():
     r = octopid.simulate(sc)
     want = wind_series(sc.compile().bundle.wind, sc.seed, r.n)
     np.testing.assert_array_equal(r.wind, want)
-    assert abs(float(np.mean(r.wind[:, 0])) - 3.0) < 1.5  # around the 3 m/s mean
+    # the turbulence rides on the 3 m/s mean: without it the wind is the mean at every step
+    calm = octopid.simulate(load_scenario("paper-tuned-wind", [*SHORT, "wind.turbulence='none'"]))
+    assert np.all(calm.wind == np.array([3.0, 0.0, 0.0]))
+    # 5 s is short against the longitudinal correlation time (L_u / V, tens of seconds), so the
+    # window's mean is about one draw of u: within 4 sigma_u (3.4 m/s, docs/world.md) of 3 m/s
+    assert np.std(r.wind[:, 0]) > 0.0
+    assert abs(float(np.mean(r.wind[:, 0])) - 3.0) < 4 * 3.4
 
 
 def test_constant_wind_gives_the_drag_balance_tilt():

@@ -7,6 +7,7 @@ import pytest
 from numba import njit, prange
 from scipy import stats
 
+from octopid.world import rng
 from octopid.world.rng import (
     STREAM_SENSORS,
     STREAM_WIND,
@@ -114,3 +115,32 @@ def test_usable_in_prange():
         buf = np.empty(100)
         _fill_normal(seed_state(s, STREAM_WIND), buf)
         np.testing.assert_array_equal(par[f], buf)
+
+
+def test_ziggurat_layers_have_equal_areas_and_close():
+    """Every layer's rectangle has the base layer's area V (which includes the tail), so picking
+    a layer uniformly is exact; the top layer ends at x = 0, f = 1."""
+    x, f, v = rng._ZX, rng._ZF, rng._ZV
+    areas = x[1:256] * (f[2:257] - f[1:256])
+    np.testing.assert_allclose(areas, v, rtol=1e-12)
+    # V = R f(R) + the tail's area sqrt(2 pi) P(Z > R)
+    assert v == pytest.approx(x[1] * f[1] + np.sqrt(2 * np.pi) * stats.norm.sf(x[1]), rel=1e-13)
+    assert x[0] * f[1] == pytest.approx(v, rel=1e-15)
+    assert x[256] == 0.0 and f[256] == 1.0 and np.all(np.diff(x[1:]) < 0)
+
+
+def test_normal_matches_the_normal_on_the_ziggurat_layers_and_in_the_tail():
+    """A chi-square over bins at the layer edges (both signs: 512 bins) tests each layer's
+    rectangle and wedge; the share beyond R tests the tail sampler (binomial, 5 sd)."""
+    n = 4_000_000
+    z = np.empty(n)
+    _fill_normal(seed_state(2026, STREAM_SENSORS), z)
+    x = rng._ZX
+    e = np.concatenate([[-np.inf], np.sort(np.concatenate([-x[1:256], [0.0], x[1:256]])), [np.inf]])
+    counts, _ = np.histogram(z, e)
+    assert stats.chisquare(counts, np.diff(stats.norm.cdf(e)) * n).pvalue > 1e-3
+    p = 2 * stats.norm.sf(x[1])
+    k = int(np.sum(np.abs(z) > x[1]))
+    assert abs(k - n * p) < 5 * np.sqrt(n * p * (1 - p))
+    tail = np.abs(z[np.abs(z) > x[1]])
+    assert stats.kstest(tail, lambda t: 1 - stats.norm.sf(t) / stats.norm.sf(x[1])).pvalue > 1e-3

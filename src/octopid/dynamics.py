@@ -22,7 +22,7 @@ import numpy as np
 from numba import njit
 
 from .validate import count, real, show, vector
-from .world.aero import AE_ON, _aero_trig
+from .world.aero import AE_ON, AO_F, AO_M, _aero_trig
 
 __all__ = [
     "STATE_NAMES",
@@ -140,7 +140,7 @@ _NO_AERO = np.zeros(1)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _stage(s, f, tx, ty, tz, plant, drag, ap, wind, w_drag, a6, out):
+def _stage(s, f, tx, ty, tz, plant, drag, ap, wind, a6, out):
     """d(state)/dt at one RK4 stage: the rigid body (eq. 1-7) plus, with ``drag``, the drag of
     ``world.aero`` (world force, body moment) on the same attitude (trigonometry shared)."""
     cph = math.cos(s[6])
@@ -151,19 +151,22 @@ def _stage(s, f, tx, ty, tz, plant, drag, ap, wind, w_drag, a6, out):
     sps = math.sin(s[8])
     _rigid_body_trig(s, cph, sph, cth, sth, cps, sps, f, tx, ty, tz, plant, out)
     if drag:
-        _aero_trig(ap, s, cph, sph, cth, sth, cps, sps, wind, w_drag, a6)
+        _aero_trig(ap, s, cph, sph, cth, sth, cps, sps, wind, a6)
         m = plant[P_MASS]
-        out[3] += a6[0] / m
-        out[4] += a6[1] / m
-        out[5] += a6[2] / m
+        out[3] += a6[AO_F] / m
+        out[4] += a6[AO_F + 1] / m
+        out[5] += a6[AO_F + 2] / m
         Ji = P_JINV
-        out[9] += plant[Ji] * a6[3] + plant[Ji + 1] * a6[4] + plant[Ji + 2] * a6[5]
-        out[10] += plant[Ji + 3] * a6[3] + plant[Ji + 4] * a6[4] + plant[Ji + 5] * a6[5]
-        out[11] += plant[Ji + 6] * a6[3] + plant[Ji + 7] * a6[4] + plant[Ji + 8] * a6[5]
+        mx = a6[AO_M]
+        my = a6[AO_M + 1]
+        mz = a6[AO_M + 2]
+        out[9] += plant[Ji] * mx + plant[Ji + 1] * my + plant[Ji + 2] * mz
+        out[10] += plant[Ji + 3] * mx + plant[Ji + 4] * my + plant[Ji + 5] * mz
+        out[11] += plant[Ji + 6] * mx + plant[Ji + 7] * my + plant[Ji + 8] * mz
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rk4(s, w0, wh, w1, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, w_drag, a6):
+def _rk4(s, w0, wh, w1, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, a6):
     """Classical RK4 with the wrench given at the stage times 0, dt/2 and dt.
 
     ``w0``, ``wh``, ``w1`` are ``(f_T, tau_phi, tau_theta, tau_psi)`` tuples; the result is
@@ -172,44 +175,43 @@ def _rk4(s, w0, wh, w1, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, w_drag, a
     held over the step; with drag off nothing is added (the plain Newton-Euler model).
     """
     drag = ap[AE_ON] != 0.0
-    _stage(s, w0[0], w0[1], w0[2], w0[3], plant, drag, ap, wind, w_drag, a6, k1)
+    _stage(s, w0[0], w0[1], w0[2], w0[3], plant, drag, ap, wind, a6, k1)
     for i in range(12):
         tmp[i] = s[i] + 0.5 * dt * k1[i]
-    _stage(tmp, wh[0], wh[1], wh[2], wh[3], plant, drag, ap, wind, w_drag, a6, k2)
+    _stage(tmp, wh[0], wh[1], wh[2], wh[3], plant, drag, ap, wind, a6, k2)
     for i in range(12):
         tmp[i] = s[i] + 0.5 * dt * k2[i]
-    _stage(tmp, wh[0], wh[1], wh[2], wh[3], plant, drag, ap, wind, w_drag, a6, k3)
+    _stage(tmp, wh[0], wh[1], wh[2], wh[3], plant, drag, ap, wind, a6, k3)
     for i in range(12):
         tmp[i] = s[i] + dt * k3[i]
-    _stage(tmp, w1[0], w1[1], w1[2], w1[3], plant, drag, ap, wind, w_drag, a6, k4)
+    _stage(tmp, w1[0], w1[1], w1[2], w1[3], plant, drag, ap, wind, a6, k4)
     h6 = dt / 6.0
     for i in range(12):
         out[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
 @njit(cache=True, error_model="numpy")
-def _rk4_const_aero(s, f, tx, ty, tz, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, w_drag,
-                    a6):
+def _rk4_const_aero(s, f, tx, ty, tz, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, a6):
     """One RK4 step with a constant rotor wrench and drag (``world.aero``); into ``out``."""
     w = (f, tx, ty, tz)
-    _rk4(s, w, w, w, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, w_drag, a6)
+    _rk4(s, w, w, w, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, a6)
 
 
 @njit(cache=True, error_model="numpy")
 def _rk4_const(s, f, tx, ty, tz, plant, dt, out, k1, k2, k3, k4, tmp):
     """One classical RK4 step with a constant wrench; result written to ``out``."""
     w = (f, tx, ty, tz)
-    _rk4(s, w, w, w, plant, dt, out, k1, k2, k3, k4, tmp, _NO_AERO, tmp, tmp, tmp)
+    _rk4(s, w, w, w, plant, dt, out, k1, k2, k3, k4, tmp, _NO_AERO, tmp, tmp)
 
 
 @njit(cache=True, error_model="numpy")
 def _rk4_lag_aero(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf, ap, wind,
-                  w_drag, a6):
+                  a6):
     """RK4 step with first-order motor lag solved exactly: w(t) = w_c + (w0 - w_c) e^(-t/tau).
 
     The rotor speeds at the RK4 stage times (0, dt/2, dt) come from the closed-form lag
     solution, so the motors add no stiffness to the integration.  ``w_out`` gets w(dt).
-    Drag as in :func:`_rk4` (rotor drag with the speeds ``w_drag`` held over the step).
+    Drag as in :func:`_rk4` (rotor drag with the sums in ``a6`` held over the step).
     """
     n = int(plant[P_NROT])
     tau = plant[P_TAU_MOTOR]
@@ -220,14 +222,14 @@ def _rk4_lag_aero(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf
         wbuf[k] = w_cmd[k] + (w0[k] - w_cmd[k]) * e_half
         w_out[k] = w_cmd[k] + (w0[k] - w_cmd[k]) * e_full
     _rk4(s, wr0, _wrench(plant, wbuf), _wrench(plant, w_out), plant, dt, out,
-         k1, k2, k3, k4, tmp, ap, wind, w_drag, a6)
+         k1, k2, k3, k4, tmp, ap, wind, a6)
 
 
 @njit(cache=True, error_model="numpy")
 def _rk4_lag(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf):
     """:func:`_rk4_lag_aero` without drag."""
     _rk4_lag_aero(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf, _NO_AERO,
-                  tmp, tmp, tmp)
+                  tmp, tmp)
 
 
 @njit(cache=True, error_model="numpy")

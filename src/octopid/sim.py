@@ -37,6 +37,7 @@ from .flags import STATUS_TEXT, Status
 from .inflight import _accumulate
 from .result import Result
 from .trajectory import _reference
+from .world.aero import AE_ON, AO_SIZE, _aero_sums
 from .world.faults import _faults_update
 from .world.ground import _CRASHED, _ground_contact, touchdown_info
 from .world.rng import STREAM_SENSORS, STREAM_WIND
@@ -101,7 +102,7 @@ class Work(NamedTuple):
     k3: np.ndarray
     k4: np.ndarray
     tmp: np.ndarray
-    a6: np.ndarray  # (6,) drag force and moment
+    a6: np.ndarray  # (AO_SIZE,) drag force and moment, the rotor-drag sums (world.aero.AO_*)
     s1: np.ndarray  # (n,) mixer scratch
     s2: np.ndarray
     s3: np.ndarray
@@ -202,7 +203,7 @@ def _new_work(b):
               np.zeros(nf, np.int8), np.zeros(3), np.empty(b.wind_st0.shape[0]),
               np.empty(b.sensors_st0.shape[0]), np.empty(b.rng_seed.shape, np.uint64),
               np.zeros(NIV, np.int64), np.zeros(NFV), np.empty(12), np.empty(n), np.empty(12),
-              np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.zeros(6), np.empty(n),
+              np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.zeros(AO_SIZE), np.empty(n),
               np.empty(n), np.empty(n), np.empty(n))
     _init_work(b, wk)
     return wk
@@ -306,6 +307,8 @@ def _physics(i, ts, substeps, plant, aero, wind, ground, s, w, w_phys, w_drag, f
     """Advance the plant over control period ``i`` with the rotor commands and the wind held,
     then the ground contact after every substep.  Returns the status (a crash ends it)."""
     h = ts / substeps
+    if aero[AE_ON] != 0.0:  # the rotor speeds are held over the period: their drag sums too
+        _aero_sums(aero, w_drag, a6)
     has_ground = ground.shape[0] > 0
     lag = plant[P_TAU_MOTOR] > 0.0
     f = fv[FV_F]
@@ -315,12 +318,12 @@ def _physics(i, ts, substeps, plant, aero, wind, ground, s, w, w_phys, w_drag, f
     for j in range(substeps):
         if lag:
             _rk4_lag_aero(s, w, w_phys, plant, h, s_next, w_next, k1, k2, k3, k4, tmp, wbuf,
-                          aero, wind, w_drag, a6)
+                          aero, wind, a6)
             for k in range(w.shape[0]):
                 w[k] = w_next[k]
         else:
             _rk4_const_aero(s, f, tx, ty, tz, plant, h, s_next, k1, k2, k3, k4, tmp, aero, wind,
-                            w_drag, a6)
+                            a6)
         for m in range(12):
             s[m] = s_next[m]
         if has_ground and _ground_contact(ground, s) == _CRASHED:

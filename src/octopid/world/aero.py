@@ -22,8 +22,8 @@ Relative airspeed ``v_rel = v_world - wind_world``, in body axes ``v_b = R^T v_r
   that a fault has turned off or weakened should get its effective speed here (see
   ``faults._plant_speeds``), so it has no or less rotor drag.
 
-Output of ``_aero``: ``out6[0:3]`` the total aerodynamic force in WORLD axes (N),
-``out6[3:6]`` the moment about the CG in BODY axes (N m).  With every coefficient zero the
+Output of ``_aero``: ``out[0:3]`` the total aerodynamic force in WORLD axes (N),
+``out[3:6]`` the moment about the CG in BODY axes (N m).  With every coefficient zero the
 packed vector is flagged off and ``_aero`` writes exact (+0.0) zeros.
 
 Default coefficients for the paper's airframe (8 kg, arm d = 0.721 m), ``default_aero_coefficients``
@@ -117,24 +117,91 @@ def pack_aero(airframe, *, c_D_body_N_s2_m2=_DEFAULT_C_D, k_rotor_drag=_DEFAULT_
     return ap
 
 
+# drag scratch of a flight (``sim.Work.a6``): the output, then the rotor-drag sums of a period
+AO_F = 0  # drag force, world axes, N (3)
+AO_M = 3  # drag moment about the CG, body axes, N m (3)
+AO_A = 6  # sum_k |w_k|, rad/s
+AO_S = 7  # sum_k |w_k| r_k, body, (rad/s) m (3)
+AO_N = 10  # sum_k |w_k| [r_k]x D [r_k]x, symmetric: xx, yy, zz, xy, xz, yz (6)
+AO_SIZE = 16
+
+
 @njit(cache=True, error_model="numpy", inline="always")
-def _aero(ap, s, wind_world, w_rotor, out6):
-    """Drag force (world, N) into ``out6[0:3]`` and moment (body, N m) into ``out6[3:6]``.
+def _aero_sums(ap, w_rotor, out):
+    """The rotor-drag sums of a set of rotor speeds (held over a control period) into
+    ``out[AO_A:AO_SIZE]``.
+
+    The rotor drag of the module docstring is linear in each hub airspeed
+    ``v_k = v_b + Omega x r_k``, so with ``a_k = |w_k|``, ``D = diag(k_d, k_d, k_z)`` and
+    ``[r]x`` the cross-product matrix (``Omega x r = -[r]x Omega``)::
+
+        sum_k H_k        = -D (A v_b + Omega x S),          A = sum a_k,  S = sum a_k r_k
+        sum_k r_k x H_k  = -S x (D v_b) + N Omega,          N = sum a_k [r_k]x D [r_k]x
+
+    exactly; the sums depend only on the speeds and the layout, so the kernel forms them
+    once per control period and each RK4 stage costs O(1) instead of O(n).
+    """
+    kd = ap[AE_KD]
+    kz = ap[AE_KZ]
+    a_sum = 0.0
+    sx = 0.0
+    sy = 0.0
+    sz = 0.0
+    nxx = 0.0
+    nyy = 0.0
+    nzz = 0.0
+    nxy = 0.0
+    nxz = 0.0
+    nyz = 0.0
+    for k in range(int(ap[AE_NROT])):
+        x = ap[AE_POS + 3 * k]
+        y = ap[AE_POS + 3 * k + 1]
+        z = ap[AE_POS + 3 * k + 2]
+        a = abs(w_rotor[k])
+        a_sum += a
+        sx += a * x
+        sy += a * y
+        sz += a * z
+        # [r]x D [r]x for D = diag(kd, kd, kz)
+        nxx -= a * (kd * z * z + kz * y * y)
+        nyy -= a * (kd * z * z + kz * x * x)
+        nzz -= a * kd * (x * x + y * y)
+        nxy += a * kz * x * y
+        nxz += a * kd * x * z
+        nyz += a * kd * y * z
+    out[AO_A] = a_sum
+    out[AO_S] = sx
+    out[AO_S + 1] = sy
+    out[AO_S + 2] = sz
+    out[AO_N] = nxx
+    out[AO_N + 1] = nyy
+    out[AO_N + 2] = nzz
+    out[AO_N + 3] = nxy
+    out[AO_N + 4] = nxz
+    out[AO_N + 5] = nyz
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _aero(ap, s, wind_world, w_rotor, out):
+    """Drag force (world, N) into ``out[AO_F:AO_F+3]`` and moment (body, N m) into
+    ``out[AO_M:AO_M+3]``; ``out`` has ``AO_SIZE`` entries (the rotor sums are scratch).
 
     ``s`` is the 12-state, ``wind_world`` the wind (m/s, world), ``w_rotor`` the effective
     rotor speeds (rad/s).
     """
     if ap[AE_ON] == 0.0:
         for i in range(6):
-            out6[i] = 0.0
+            out[i] = 0.0
         return
+    _aero_sums(ap, w_rotor, out)
     _aero_trig(ap, s, math.cos(s[6]), math.sin(s[6]), math.cos(s[7]), math.sin(s[7]),
-               math.cos(s[8]), math.sin(s[8]), wind_world, w_rotor, out6)
+               math.cos(s[8]), math.sin(s[8]), wind_world, out)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _aero_trig(ap, s, cph, sph, cth, sth, cps, sps, wind_world, w_rotor, out6):
-    """:func:`_aero` (drag on) with the cosines and sines of phi, theta, psi given."""
+def _aero_trig(ap, s, cph, sph, cth, sth, cps, sps, wind_world, out):
+    """:func:`_aero` (drag on) with the cosines and sines of phi, theta, psi given and the
+    rotor sums of :func:`_aero_sums` already in ``out``."""
     r00 = cth * cps
     r01 = sph * sth * cps - cph * sps
     r02 = cph * sth * cps + sph * sps
@@ -152,43 +219,32 @@ def _aero_trig(ap, s, cph, sph, cth, sth, cps, sps, wind_world, w_rotor, out6):
     uy = r01 * wx + r11 * wy + r21 * wz
     uz = r02 * wx + r12 * wy + r22 * wz
     speed = math.sqrt(ux * ux + uy * uy + uz * uz)
-    fx = -ap[AE_CX] * speed * ux
-    fy = -ap[AE_CY] * speed * uy
-    fz = -ap[AE_CZ] * speed * uz
-    mx = 0.0
-    my = 0.0
-    mz = 0.0
     kd = ap[AE_KD]
     kz = ap[AE_KZ]
-    if kd != 0.0 or kz != 0.0:
-        p = s[9]
-        q = s[10]
-        r = s[11]
-        n = int(ap[AE_NROT])
-        for k in range(n):
-            x = ap[AE_POS + 3 * k]
-            y = ap[AE_POS + 3 * k + 1]
-            z = ap[AE_POS + 3 * k + 2]
-            # hub airspeed v_b + Omega x r_k
-            vx = ux + q * z - r * y
-            vy = uy + r * x - p * z
-            vz = uz + p * y - q * x
-            a = abs(w_rotor[k])
-            hx = -a * kd * vx
-            hy = -a * kd * vy
-            hz = -a * kz * vz
-            fx += hx
-            fy += hy
-            fz += hz
-            mx += y * hz - z * hy
-            my += z * hx - x * hz
-            mz += x * hy - y * hx
-    out6[0] = r00 * fx + r01 * fy + r02 * fz
-    out6[1] = r10 * fx + r11 * fy + r12 * fz
-    out6[2] = r20 * fx + r21 * fy + r22 * fz
-    out6[3] = mx
-    out6[4] = my
-    out6[5] = mz
+    p = s[9]
+    q = s[10]
+    r = s[11]
+    a_sum = out[AO_A]
+    sx = out[AO_S]
+    sy = out[AO_S + 1]
+    sz = out[AO_S + 2]
+    # parasitic drag plus the rotors' -D (A v_b + Omega x S)
+    fx = -ap[AE_CX] * speed * ux - kd * (a_sum * ux + q * sz - r * sy)
+    fy = -ap[AE_CY] * speed * uy - kd * (a_sum * uy + r * sx - p * sz)
+    fz = -ap[AE_CZ] * speed * uz - kz * (a_sum * uz + p * sy - q * sx)
+    # -S x (D v_b) + N Omega
+    dx = kd * ux
+    dy = kd * uy
+    dz = kz * uz
+    nxy = out[AO_N + 3]
+    nxz = out[AO_N + 4]
+    nyz = out[AO_N + 5]
+    out[AO_M] = -(sy * dz - sz * dy) + out[AO_N] * p + nxy * q + nxz * r
+    out[AO_M + 1] = -(sz * dx - sx * dz) + nxy * p + out[AO_N + 1] * q + nyz * r
+    out[AO_M + 2] = -(sx * dy - sy * dx) + nxz * p + nyz * q + out[AO_N + 2] * r
+    out[AO_F] = r00 * fx + r01 * fy + r02 * fz
+    out[AO_F + 1] = r10 * fx + r11 * fy + r12 * fz
+    out[AO_F + 2] = r20 * fx + r21 * fy + r22 * fz
 
 
 def aero_wrench(aero_params, state, wind_world_m_s, rotor_speeds_rad_s) -> np.ndarray:
@@ -198,9 +254,9 @@ def aero_wrench(aero_params, state, wind_world_m_s, rotor_speeds_rad_s) -> np.nd
     s = finite_vector("state", state, 12)
     wind = finite_vector("wind_world_m_s", wind_world_m_s, 3)
     w = finite_vector("rotor_speeds_rad_s", rotor_speeds_rad_s, n)
-    out = np.empty(6)
+    out = np.empty(AO_SIZE)
     _aero(ap, s, wind, w, out)
-    return out
+    return out[AO_F:AO_M + 3].copy()
 
 
 def steady_tilt_in_wind(mass_kg, g_m_s2, drag_force_N) -> float:
@@ -237,7 +293,7 @@ def trim_in_wind(airframe, aero_params, wind_world_m_s, psi_rad=0.0) -> dict:
     m, g, cT = airframe.mass_kg, airframe.gravity_m_s2, airframe.c_T
     s = np.zeros(12)
     s[8] = psi
-    out = np.empty(6)
+    out = np.empty(AO_SIZE)
     wv = np.empty(n)
 
     def residual(x):
@@ -264,6 +320,6 @@ def trim_in_wind(airframe, aero_params, wind_world_m_s, psi_rad=0.0) -> dict:
         "tilt_rad": math.acos(max(-1.0, min(1.0, math.cos(phi) * math.cos(theta)))),
         "rotor_speed_rad_s": w,
         "thrust_N": n * cT * w * w,
-        "drag_world_N": out[:3].copy(),
-        "moment_body_Nm": out[3:].copy(),
+        "drag_world_N": out[AO_F:AO_F + 3].copy(),
+        "moment_body_Nm": out[AO_M:AO_M + 3].copy(),
     }

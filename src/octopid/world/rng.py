@@ -13,8 +13,16 @@ alone, in serial and in parallel loops alike.
   so different streams of one seed are independent in the SeedSequence sense and a feature
   that draws from its own stream leaves the numbers of every other stream untouched.
 * ``_uniform``: the top 53 bits of one output times 2^-53, a double in [0, 1).
-* ``_normal``: Box-Muller, ``sqrt(-2 ln(1 - u1)) cos(2 pi u2)`` from two uniforms; no spare is
-  kept (the state stays the four words only).
+* ``_normal``: the ziggurat method of Marsaglia and Tsang ("The ziggurat method for generating
+  random variables", J. Stat. Softw. 5(8), 2000) with 256 layers, R = 3.6541528853610088 and
+  the layer area ``V = R f(R) + sqrt(pi/2) erfc(R / sqrt 2)`` (``f(x) = exp(-x^2/2)``), so
+  the layers close at the top to 4e-15.  One 64-bit output gives the layer (bits 0-7), the
+  sign (bit 8) and a 53-bit abscissa (bits 11-63), disjoint bits, which avoids the
+  index/value correlation Doornik (2005) found in the 32-bit original.  98.8 % of the draws
+  end after one output, a compare and a multiply; the wedges use ``exp`` and one more
+  uniform, the tail (|z| > R, probability 2.6e-4) Marsaglia's exponential rejection.  It
+  replaced Box-Muller (a ``log``, ``sqrt`` and ``cos`` per draw): 3.3 ns of CPU time a draw
+  against 22.9 ns (docs/world.md).
 
 Streams in use: ``STREAM_WIND`` (turbulence in ``wind.py``), ``STREAM_SENSORS`` (noise and gyro
 bias random walk in ``sensors.py``).
@@ -43,8 +51,36 @@ _U11 = np.uint64(11)
 _U17 = np.uint64(17)
 _U45 = np.uint64(45)
 _U64 = np.uint64(64)
+_U8 = np.uint64(8)
+_LOW8 = np.uint64(0xFF)
+_BIT = np.uint64(1)
 _TWO_M53 = 1.0 / 9007199254740992.0  # 2^-53
-_TWO_PI = 2.0 * math.pi
+
+#: ziggurat: rightmost layer edge R (Marsaglia and Tsang 2000, 256 layers)
+ZIGGURAT_R = 3.6541528853610088
+
+
+def _ziggurat_tables(r: float = ZIGGURAT_R, n: int = 256):
+    """Layer edges ``x`` (n + 1: ``x[0] = V / f(R)`` the base layer's width, ``x[1] = R``, ...,
+    ``x[n] = 0``), the fast-accept thresholds ``k[i] = floor(2^53 x[i+1] / x[i])``, the
+    abscissa scales ``w[i] = x[i] 2^-53`` and ``f[i] = exp(-x[i]^2 / 2)``."""
+    def pdf(x):
+        return math.exp(-0.5 * x * x)
+
+    v = r * pdf(r) + math.sqrt(0.5 * math.pi) * math.erfc(r / math.sqrt(2.0))
+    x = np.empty(n + 1)
+    x[0] = v / pdf(r)
+    x[1] = r
+    for i in range(1, n - 1):
+        x[i + 1] = math.sqrt(-2.0 * math.log(pdf(x[i]) + v / x[i]))
+    x[n] = 0.0
+    k = np.array([int(9007199254740992.0 * (x[i + 1] / x[i])) for i in range(n)], np.uint64)
+    w = x[:n] * _TWO_M53
+    f = np.exp(-0.5 * x * x)
+    return x, k, w, f, v
+
+
+_ZX, _ZK, _ZW, _ZF, _ZV = _ziggurat_tables()
 
 
 def seed_state(seed: int, stream: int) -> np.ndarray:
@@ -104,12 +140,33 @@ def _uniform(st):
     return float(_next_u64(st) >> _U11) * _TWO_M53
 
 
+@njit(cache=True, error_model="numpy")
+def _normal_tail(st):
+    """``R + a`` with ``a`` from the normal's tail beyond R (Marsaglia's rejection)."""
+    while True:
+        a = -math.log(1.0 - _uniform(st)) / ZIGGURAT_R  # 1 - u in (0, 1]
+        b = -math.log(1.0 - _uniform(st))
+        if b + b > a * a:
+            return ZIGGURAT_R + a
+
+
 @njit(cache=True, error_model="numpy", inline="always")
 def _normal(st):
-    """A standard normal draw (Box-Muller, two uniforms, no spare kept)."""
-    u1 = 1.0 - _uniform(st)  # (0, 1]: the logarithm stays finite
-    u2 = _uniform(st)
-    return math.sqrt(-2.0 * math.log(u1)) * math.cos(_TWO_PI * u2)
+    """A standard normal draw (ziggurat, module docstring)."""
+    while True:
+        r = _next_u64(st)
+        i = int(r & _LOW8)
+        negative = ((r >> _U8) & _BIT) != _BIT - _BIT
+        j = r >> _U11
+        x = float(j) * _ZW[i]
+        if j < _ZK[i]:  # inside the layer's rectangle under the curve
+            return -x if negative else x
+        if i == 0:
+            x = _normal_tail(st)
+            return -x if negative else x
+        # the wedge between the rectangle and the curve
+        if _ZF[i] + _uniform(st) * (_ZF[i + 1] - _ZF[i]) < math.exp(-0.5 * x * x):
+            return -x if negative else x
 
 
 @njit(cache=True, error_model="numpy")
