@@ -3,8 +3,12 @@
 numba invalidates a cached function only when *its own* source file changes; a kernel that
 calls functions from other modules (``sim._run`` calls the controllers, the mixer and the
 RK4 core) would keep stale machine code after an edit or an upgrade that changes only a
-callee.  So the cache folder is keyed by a hash of every source file of the package: any
-change to any module gives a fresh folder and a full, correct recompile.
+callee.  So the cache folder is keyed by a hash of the package's source files: any change
+to a module that compiled code can depend on gives a fresh folder and a full, correct
+recompile.  The pure-Python front ends in ``FRONT_ENDS`` (the CLI, reports, pages, studies,
+check, tune) are left out of the hash, so editing them keeps the compiled functions: no
+module that numba compiles imports them, directly or through other modules
+(``tests/test_numba_cache.py`` checks the import graph).
 
 The folder is ``$OCTOPID_CACHE_DIR`` if set, else ``$XDG_CACHE_HOME/octopid`` (default
 ``~/.cache/octopid``), then ``numba-<hash>``; an unwritable location falls back to the
@@ -127,12 +131,24 @@ def _install_healing() -> None:
         sys.meta_path.insert(0, _PatchOnImport())
 
 
-def _source_hash() -> str:
-    root = Path(__file__).resolve().parent
+#: package files and folders (relative, "/" separated) that no compiled function depends on
+FRONT_ENDS = ("cli.py", "check/", "metrics.py", "parquet_out.py", "plots.py", "report.py",
+              "review.py", "study/", "tune.py")
+
+
+def _hashed(rel: str) -> bool:
+    return not any(rel == f or (f.endswith("/") and rel.startswith(f)) for f in FRONT_ENDS)
+
+
+def _source_hash(root: Path | None = None) -> str:
+    """Hash of the package's source files outside ``FRONT_ENDS`` (16 hex digits)."""
+    root = Path(__file__).resolve().parent if root is None else root
     h = hashlib.sha256()
     for p in sorted(root.rglob("*.py")):
-        h.update(str(p.relative_to(root)).encode())
-        h.update(p.read_bytes())
+        rel = p.relative_to(root).as_posix()
+        if _hashed(rel):
+            h.update(rel.encode())
+            h.update(p.read_bytes())
     return h.hexdigest()[:16]
 
 
