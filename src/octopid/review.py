@@ -1200,10 +1200,14 @@ class Chart:
     lists) and optionally ``kind`` (overrides the chart's), ``color``, ``dash``
     (``"dash"``, ``"dot"``), ``z`` (heatmap), ``text`` (hover text).  ``kind`` is one of
     ``"line"``, ``"markers"``, ``"bar"``, ``"histogram"`` (``x`` only), ``"box"`` (``y``
-    only) and ``"heatmap"`` (``x``, ``y``, ``z``).  Long line series are decimated with the
-    min/max envelope.  ``y_range`` fixes the initial y-range (e.g. to the runs that
-    complete; the reader can zoom out); ``figure`` (a plotly figure) replaces all of it for
-    anything else.
+    only) and ``"heatmap"`` (``x``, ``y``, ``z``).  Line and marker series may also give
+    ``shape`` (``"hv"``: steps), ``fill`` (``"tozeroy"``, ``"tonexty"``), ``y_low`` /
+    ``y_high`` (error bars to these values), ``mode`` (e.g. ``"lines+markers"``), ``size``
+    and ``opacity`` (markers), ``legend`` (False: not in the legend); a heatmap
+    ``colorscale``, ``zmin``, ``zmax`` and ``colorbar`` (its title).  Long line series are
+    decimated with the min/max envelope.  ``y_range`` fixes the initial y-range (e.g. to the
+    runs that complete; the reader can zoom out); ``figure`` (a plotly figure) replaces all
+    of it for anything else.
     """
 
     title: str
@@ -1216,6 +1220,7 @@ class Chart:
     height: int = 360
     note: str = ""
     figure: Any = None
+    log_x: bool = False
 
 
 @dataclass
@@ -1258,12 +1263,22 @@ def _chart_figure(ch: Chart):
         if kind in ("line", "markers"):
             x = np.asarray(s["x"], dtype=float)
             y = np.asarray(s["y"], dtype=float)
-            if kind == "line" and x.size > PAGE_POINTS:
+            extra: dict[str, Any] = {}
+            if "y_low" in s and "y_high" in s:  # error bars (not with decimation)
+                lo, hi = np.asarray(s["y_low"], dtype=float), np.asarray(s["y_high"], dtype=float)
+                extra["error_y"] = {"type": "data", "symmetric": False, "array": _f4(hi - y),
+                                    "arrayminus": _f4(y - lo), "color": color}
+            elif kind == "line" and x.size > PAGE_POINTS:
                 x, y = minmax_decimate(x, y, PAGE_POINTS)
+            if "fill" in s:
+                extra.update(fill=s["fill"], fillcolor=s.get("fillcolor"))
+            marker = {"color": color, "size": s.get("size", 6), "opacity": s.get("opacity", 1.0)}
             fig.add_trace(go.Scatter(x=_f4(x), y=_f4(y), name=name,
-                                     mode="lines" if kind == "line" else "markers",
-                                     line={"color": color, "dash": s.get("dash", "solid")},
-                                     marker={"color": color}, text=s.get("text")))
+                                     mode=s.get("mode", "lines" if kind == "line" else "markers"),
+                                     line={"color": color, "dash": s.get("dash", "solid"),
+                                           "shape": s.get("shape", "linear")},
+                                     marker=marker, text=s.get("text"),
+                                     showlegend=s.get("legend", True), **extra))
         elif kind == "bar":
             fig.add_trace(go.Bar(x=list(s["x"]), y=list(s["y"]), name=name, marker={"color": color},
                                  text=s.get("text")))
@@ -1274,12 +1289,16 @@ def _chart_figure(ch: Chart):
         else:
             fig.add_trace(go.Heatmap(x=list(s["x"]), y=list(s["y"]), z=np.asarray(s["z"], dtype=float),
                                      name=name, colorscale=s.get("colorscale", "Viridis"),
+                                     zmin=s.get("zmin"), zmax=s.get("zmax"),
+                                     colorbar={"title": {"text": s.get("colorbar", "")}},
                                      text=s.get("text")))
     fig.update_layout(template="plotly_white", height=ch.height,
                       title={"text": ch.title, "font": {"size": 14}},
                       margin={"l": 60, "r": 20, "t": 50, "b": 50}, barmode="group",
                       legend={"orientation": "h", "y": -0.22})
     fig.update_xaxes(title={"text": ch.x_label})
+    if ch.log_x:
+        fig.update_xaxes(type="log")
     fig.update_yaxes(title={"text": ch.y_label}, type="log" if ch.log_y else "linear")
     if ch.y_range is not None:
         fig.update_yaxes(range=list(ch.y_range))
