@@ -23,6 +23,16 @@ from octopid.study import stats as sst
 from octopid.study.cluster import dask_client
 from octopid.study.compare import compare
 from octopid.study.montecarlo import montecarlo
+from octopid.study.page import expected_figures
+from octopid.study.traces import trace_study
+from test_review import (  # the page helpers and the headless Chromium fixture
+    assert_clean_load,
+    browser,  # noqa: F401
+    decoded,
+    figure_specs,
+    open_page,
+    rendered_plots,
+)
 
 SRC = str(Path(octopid.__file__).resolve().parents[1])
 
@@ -236,15 +246,21 @@ def test_resume_after_an_interrupt_gives_the_same_table(reference, client, tmp_p
                    **{**STUDY, "seed": 12})
 
 
-def test_compare_flies_common_random_numbers(reference, client, tmp_path):
+@pytest.fixture(scope="module")
+def rule5(client, tmp_path_factory):
+    """The reference study compared with the same preset, x axis forced to rule 5 in b."""
+    return compare("paper-tuned", "paper-tuned", overrides_b=("gains.x.force_rule=rule5",),
+                   client=client, out=tmp_path_factory.mktemp("rule5"), **STUDY)
+
+
+def test_compare_flies_common_random_numbers(reference, rule5, client, tmp_path):
     same = compare("paper-tuned", "paper-tuned", client=client, out=tmp_path / "same", **STUDY)
     s = same.summary
     assert s["win"]["ties"] == 1.0
     assert s["metrics"]["rms_3d_m"]["diff_mean"]["value"] == 0.0
     assert s["metrics"]["rms_3d_m"]["wilcoxon_p"] == 1.0
     # arm a of a comparison is the Monte Carlo of a, flight by flight
-    cmp = compare("paper-tuned", "paper-tuned", overrides_b=("gains.x.force_rule=rule5",),
-                  client=client, out=tmp_path / "rule5", **STUDY)
+    cmp = rule5
     t = cmp.table
     for col in ("status", *inflight.METRIC_NAMES):
         assert np.array_equal(t[f"a_{col}"].to_numpy(), reference.table[col].to_numpy()), col
@@ -274,6 +290,165 @@ def test_a_killed_worker_loses_no_flight(reference, client, tmp_path):
     assert killed and killed["done"] < STUDY["runs"] and killed["busy"]
     pd.testing.assert_frame_equal(r.table, reference.table, check_exact=True)
     assert killed["pid"] not in client.run(os.getpid).values()
+
+
+# --------------------------------------------------------------------------------------------
+# Traces (--traces) and the study page (--html)
+# --------------------------------------------------------------------------------------------
+
+
+def _first_failed(df) -> int:
+    return int(df["status"].ne("ok").to_numpy().argmax())
+
+
+def test_traces_are_the_flights_the_batch_flew(reference):
+    """A full-rate trace recomputes the batch's in-kernel metrics of that flight."""
+    df = reference.table
+    flights = (0, _first_failed(df), STUDY["runs"] - 1)
+    assert df["status"][flights[1]] != "ok"
+    traced = trace_study(reference.plan, {"run": df}, flights, every=1)
+    assert [tr.flight for tr in traced] == sorted(flights)
+    warm = reference.plan.warmup_s
+    for tr in traced:
+        row = df.iloc[tr.flight]
+        fr = tr.frame
+        assert tr.status == row["status"] and len(fr) == row["steps"]
+        assert fr["t_s"].iloc[-1] == row["t_end_s"]
+        after = fr["t_s"].to_numpy() >= warm
+        d = fr[["x_m", "y_m", "z_m"]].to_numpy() - fr[["x_d_m", "y_d_m", "z_d_m"]].to_numpy()
+        e2 = d[:, 0] * d[:, 0] + d[:, 1] * d[:, 1] + d[:, 2] * d[:, 2]
+        if after.any():
+            assert np.sqrt(e2[after]).max() == row["max_3d_m"]
+            assert np.sqrt(e2[after].mean()) == pytest.approx(row["rms_3d_m"], rel=1e-12)
+        else:  # diverged before the warm-up ended
+            assert np.isnan(row["rms_3d_m"])
+        assert fr["f_T_N"].max() == row["thrust_max_N"]
+
+
+@pytest.fixture(scope="module")
+def pages(reference, rule5, tmp_path_factory):
+    """study.html and traces.parquet of the reference Monte Carlo and of the comparison,
+    written from their tables (no flight flown again but the traced ones)."""
+    from octopid.study import compare as cp
+    from octopid.study import montecarlo as mc
+
+    out = tmp_path_factory.mktemp("pages")
+    df = reference.table
+    flights = (3, _first_failed(df))
+    mc.write_outputs(reference.plan, df, out / "mc", figures=False, html=True, traces=flights)
+    where = Path(rule5.files[0]).parent
+    a = engine.read_arm(rule5.plan, where, "a")
+    b = engine.read_arm(rule5.plan, where, "b")
+    cp.write_outputs(rule5.plan, a, b, out / "cp", figures=False, html=True, traces=(7,))
+    return {"mc": out / "mc", "cp": out / "cp", "flights": flights, "a": a, "b": b}
+
+
+def _specs(path: Path) -> list[dict]:
+    return list(figure_specs(path.read_text()).values())
+
+
+def _series(spec: dict, name: str) -> dict:
+    (tr,) = [t for t in spec["data"] if t.get("name") == name]
+    return tr
+
+
+def _title(spec: dict) -> str:
+    return spec["layout"]["title"]["text"]
+
+
+def test_montecarlo_page_content(reference, pages):
+    from octopid.study import figures as fg
+
+    df, plan = reference.table, reference.plan
+    page = pages["mc"] / "study.html"
+    text = page.read_text()
+    specs = _specs(page)
+    # 2 distribution charts, 2 per varied key, 3 failure maps (3 keys), 2 per traced flight
+    assert len(specs) == 2 + 2 * 3 + 3 + 2 * 2 == expected_figures(plan, 2)
+    assert text.count('class="octopid-figure"') == len(specs)
+    f = reference.summary["failure"]
+    assert f"{100 * f['p']:.2f} % [{100 * f['ci'][0]:.2f}, {100 * f['ci'][1]:.2f}] % " \
+           f"({f['k']} of {f['n']})" in text
+    med = reference.summary["metrics"]["rms_3d_m"]["median"]
+    assert f"{med['value']:.4g} [{med['ci'][0]:.4g}, {med['ci'][1]:.4g}]" in text
+    assert "octopid montecarlo paper-tuned --runs 160 --set timing.duration_s=4" in text
+    by = {_title(sp): sp for sp in specs}
+    hist = by["Distribution of the RMS 3-D error after the warm-up (m)"]["data"][0]
+    n_ok = int((df["status"] == "ok").sum())
+    assert decoded(hist["y"])[:-1].sum() == n_ok and hist["name"].startswith(f"paper-tuned ({n_ok}")
+    ecdf = by["Empirical CDF (dotted: 5 / 95 %, dashed: median)"]["data"][0]
+    assert decoded(ecdf["y"])[-1] == 1.0 and len(decoded(ecdf["x"])) == n_ok
+    bd = fg.binned(df, "airframe.mass_kg", "rms_3d_m", False)
+    rate = _series(by["Failure rate against airframe.mass_kg"], "paper-tuned (Wilson 95 %)")
+    np.testing.assert_allclose(decoded(rate["y"]), bd.rate.astype(np.float32))
+    assert np.nansum(bd.rate * bd.flights) == pytest.approx((df["status"] != "ok").sum())
+    assert bd.flights.sum() == len(df) and np.nanmax(bd.rate) > 0
+    g = fg.failure_grid(df, "airframe.mass_kg", "gains.z.kp")
+    hm = by["Failure rate over airframe.mass_kg and gains.z.kp"]["data"][0]
+    np.testing.assert_array_equal(decoded(hm["z"]).reshape(g.rate.T.shape), g.rate.T)
+    for flight in pages["flights"]:
+        pos = [sp for t, sp in by.items() if t.startswith(f"Flight {flight} (")]
+        assert len(pos) == 1 and {"x", "y", "z", "x_d (reference)"} <= {
+            tr["name"] for tr in pos[0]["data"]}
+
+
+def test_traces_parquet_is_the_decimated_trace(reference, pages):
+    from octopid.study.traces import read_traces
+
+    tr, info = read_traces(pages["mc"] / "traces.parquet")
+    assert list(tr.columns[:3]) == ["flight", "arm", "t_s"] and set(tr["arm"]) == {"run"}
+    assert info["every"] == 10 and info["ts_s"] == 1e-3  # one row per 10 ms
+    full = {t.flight: t.frame for t in trace_study(reference.plan, {"run": reference.table},
+                                                   pages["flights"], every=1)}
+    for flight in pages["flights"]:
+        got = tr[tr["flight"] == flight].drop(columns=["flight", "arm"]).reset_index(drop=True)
+        n = len(full[flight])
+        keep = sorted(set(range(0, n, 10)) | {n - 1})
+        want = full[flight].iloc[keep].reset_index(drop=True)
+        pd.testing.assert_frame_equal(got, want, check_exact=True)
+    assert [f["status"] for f in info["flights"]] == [
+        reference.table["status"][i] for i in sorted(pages["flights"])]
+
+
+def test_compare_page_content(rule5, pages):
+    page = pages["cp"] / "study.html"
+    text = page.read_text()
+    specs = _specs(page)
+    # paired 2, distributions 2, 2 per key, 3 failure maps per arm, 2 for the traced flight
+    assert len(specs) == 2 + 2 + 2 * 3 + 2 * 3 + 2 == expected_figures(rule5.plan, 1, compare=True)
+    s = rule5.summary
+    p = s["metrics"]["rms_3d_m"]["wilcoxon_p"]
+    assert f"<td class=\"\">{p:.3g}</td>" in text
+    w = s["win"]
+    assert f"{100 * w['a_wins']:.1f} %" in text and f"{100 * w['b_wins']:.1f} %" in text
+    by = {_title(sp): sp for sp in specs}
+    sc = _series(by["RMS 3-D error after the warm-up (m), flight by flight"],
+                 "a flight completed by both")
+    both = (pages["a"]["status"] == "ok") & (pages["b"]["status"] == "ok")
+    np.testing.assert_array_equal(decoded(sc["x"]),
+                                  pages["a"]["rms_3d_m"][both].to_numpy(dtype=np.float32))
+    np.testing.assert_array_equal(decoded(sc["y"]),
+                                  pages["b"]["rms_3d_m"][both].to_numpy(dtype=np.float32))
+    hist = by["Paired differences b - a of the RMS 3-D error after the warm-up (m)"]["data"][0]
+    assert decoded(hist["y"])[:-1].sum() <= both.sum()
+    assert {"a: paper-tuned: x", "b: paper-tuned: x"} <= {
+        tr["name"] for tr in by[next(t for t in by if t.startswith("Flight 7 ("))]["data"]}
+
+
+@pytest.mark.browser
+def test_study_pages_render_in_chromium(browser, pages):  # noqa: F811
+    """Both pages load offline in headless Chromium without a JS error, every plot drawn."""
+    for kind in ("mc", "cp"):
+        path = pages[kind] / "study.html"
+        n = len(_specs(path))
+        info = open_page(browser, path)
+        assert_clean_load(info, n)
+        plots = rendered_plots(browser)
+        assert len(plots) == n
+        assert all(p["svg"] >= 1 and p["traces"] >= 1 for p in plots), plots
+        assert all(p["paths"] >= 1 or p["heatmaps"] >= 1 for p in plots), plots
+        print(f"\n{kind} study.html ({path.stat().st_size / 1e6:.2f} MB, {n} plots) rendered "
+              f"in {info['ready']['ms']:.0f} ms")
 
 
 # --------------------------------------------------------------------------------------------
@@ -331,6 +506,73 @@ def test_cli_bad_vary_is_one_line_and_exit_2(vary, start, tmp_path):
     assert len(lines) == 1 and lines[0].startswith(start), p.stderr
     assert not (tmp_path / "o").exists()  # nothing ran, nothing written
     assert time.perf_counter() - t0 < 60
+
+
+@pytest.mark.parametrize("command, traces, start", [
+    ("montecarlo", "-1", "octopid: error: argument --traces: got '-1'; expected comma-separated "
+                         "flight indices >= 0, e.g. 0,5,17"),
+    ("montecarlo", "x", "octopid: error: argument --traces: got 'x'; expected comma-separated"),
+    ("montecarlo", "0,,3", "octopid: error: argument --traces: got '0,,3'; expected"),
+    ("montecarlo", "2.5", "octopid: error: argument --traces: got '2.5'; expected"),
+    ("montecarlo", ",".join(map(str, range(21))), "octopid: error: argument --traces: got 21 "
+                                                   "flights; expected at most 20"),
+    ("montecarlo", "6", "octopid: error: --traces 6: flight 6 is not in the study; expected "
+                        "flight indices 0..5 (--runs 6)"),
+    ("compare", "2,9", "octopid: error: --traces 2,9: flight 9 is not in the study; expected "
+                       "flight indices 0..5 (--runs 6)"),
+])
+def test_cli_bad_traces_is_one_line_and_exit_2(command, traces, start, tmp_path):
+    scenarios = ["paper-tuned"] if command == "montecarlo" else ["paper-tuned", "paper-tuned"]
+    p = _cli(command, *scenarios, "--runs", "6", "--traces", traces, "--html", "--out",
+             str(tmp_path / "o"), cwd=tmp_path)
+    assert p.returncode == 2, p.stderr
+    lines = p.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(start), p.stderr
+    assert "Traceback" not in p.stderr + p.stdout
+    assert not (tmp_path / "o").exists()  # nothing ran, nothing written
+
+
+def test_cli_html_and_traces(tmp_path):
+    """--html writes study.html; --traces writes traces.parquet, each traced flight the
+    single run (octopid.simulate) of its scenario, one row per 10 ms and the last step."""
+    from octopid.study.traces import read_traces
+
+    common = ["--runs", "6", "--set", "timing.duration_s=3", "--vary",
+              "airframe.mass_kg=uniform(7.6, 11)", "--seed", "2", "--workers", "1", "--no-plots",
+              "--html"]
+    p = _cli("montecarlo", "paper-tuned", *common, "--traces", "5,0", "--out", str(tmp_path / "mc"),
+             cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    q = _cli("compare", "paper-tuned", "paper-tuned-classic", *common, "--traces", "4",
+             "--out", str(tmp_path / "cp"), cwd=tmp_path)
+    assert q.returncode == 0, q.stderr
+    plan = engine.make_plan(engine.StudySpec(
+        arms={"a": "paper-tuned", "b": "paper-tuned-classic"}, runs=6,
+        vary=(sampling.parse_vary("airframe.mass_kg=uniform(7.6, 11)"),),
+        overrides=("timing.duration_s=3",), seed=2))
+    for folder, arms, flights in (("mc", {"run": "paper-tuned"}, (0, 5)),
+                                  ("cp", {"a": "paper-tuned", "b": "paper-tuned-classic"}, (4,))):
+        out = tmp_path / folder
+        n_specs = len(_specs(out / "study.html"))
+        assert n_specs == expected_figures(plan, len(flights), compare=folder == "cp")
+        table = pd.read_parquet(out / "flights.parquet")
+        tr, info = read_traces(out / "traces.parquet")
+        assert sorted(set(zip(tr["flight"], tr["arm"], strict=True))) == sorted(
+            (f, a) for f in flights for a in arms)
+        for arm, source in arms.items():
+            for i in flights:
+                sc = octopid.load_scenario(source, ["timing.duration_s=3"] + [
+                    f"{k}={v!r}" for k, v in plan.overrides(i).items()])
+                want = octopid.simulate(sc).to_frame()
+                keep = sorted(set(range(0, len(want), 10)) | {len(want) - 1})
+                got = tr[(tr["flight"] == i) & (tr["arm"] == arm)]
+                pd.testing.assert_frame_equal(
+                    got.drop(columns=["flight", "arm"]).reset_index(drop=True),
+                    want.iloc[keep].reset_index(drop=True), check_exact=True)
+                status = table["status" if arm == "run" else f"{arm}_status"][i]
+                t_end = table["t_end_s" if arm == "run" else f"{arm}_t_end_s"][i]
+                assert got["t_s"].iloc[-1] == t_end
+                assert {"flight": i, "arm": arm, "status": status, "rows": len(got)} in info["flights"]
 
 
 def test_cli_ctrl_c_then_resume_gives_the_uninterrupted_table(client, tmp_path):

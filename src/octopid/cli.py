@@ -228,7 +228,8 @@ def build_parser() -> argparse.ArgumentParser:
             "Writes flights.parquet (every varied value, seed and metric per flight), "
             "summary.json (mean, median, 5/95 % quantiles with bootstrap intervals, failure "
             "probability with a Wilson interval) and figures to --out; --resume continues an "
-            "interrupted study."
+            "interrupted study.  --html adds study.html, the study page; --traces 0,5,17 adds "
+            "traces.parquet, the time series of those flights."
         ),
     )
     _scenario_args(mc)
@@ -241,7 +242,8 @@ def build_parser() -> argparse.ArgumentParser:
             "Fly scenarios A and B over the same --runs sampled conditions and seeds (common "
             "random numbers) on Dask; report per metric the paired differences B - A with "
             "bootstrap intervals and a Wilcoxon signed-rank test, the win rate and both "
-            "failure rates.  --set applies to both, --set-a / --set-b to one."
+            "failure rates.  --set applies to both, --set-a / --set-b to one.  --html and "
+            "--traces as for montecarlo (traces of both scenarios)."
         ),
     )
     cp.add_argument("a", metavar="A")

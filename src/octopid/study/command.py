@@ -13,6 +13,8 @@ import argparse
 import time
 from pathlib import Path
 
+from .traces import TRACE_MAX
+
 __all__ = ["add_arguments", "run_montecarlo", "run_compare"]
 
 
@@ -72,8 +74,32 @@ def add_arguments(p, compare: bool = False) -> None:
                    help="continue the interrupted study in --out (same command)")
     p.add_argument("--csv", action="store_true", help="also write flights.csv")
     p.add_argument("--no-plots", action="store_true", help="skip the figures")
+    p.add_argument("--html", action="store_true",
+                   help="also write study.html, the study page (self-contained, opens offline)")
+    p.add_argument("--traces", type=_traces, default=None, metavar="LIST",
+                   help="also write traces.parquet: the time series (one row per 10 ms) of "
+                        "these flights, e.g. --traces 0,5,17 (indices of flights.parquet, at "
+                        f"most {TRACE_MAX}{', in both scenarios' if compare else ''}); shown "
+                        "on the study page with --html")
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default out/montecarlo-<name> or out/compare-<a>-vs-<b>)")
+
+
+def _traces(text: str) -> tuple[str, tuple[int, ...]]:
+    """``--traces`` as written and its flight indices (``traces.parse_traces``)."""
+    from .traces import parse_traces
+
+    return text, parse_traces(text)
+
+
+def _traced(args: argparse.Namespace) -> tuple[int, ...]:
+    """The ``--traces`` flights, checked against ``--runs`` before any work (one line)."""
+    if args.traces is None:
+        return ()
+    from .traces import check_traces
+
+    text, flights = args.traces
+    return check_traces(flights, args.runs, text)
 
 
 def _vary(items):
@@ -147,6 +173,7 @@ def run_montecarlo(args, console) -> int:
     from .engine import StudySpec, make_plan
 
     t0 = time.perf_counter()
+    traces = _traced(args)
     spec = StudySpec(arms={"run": args.scenario}, runs=args.runs, vary=_vary(args.vary),
                      overrides=tuple(args.overrides), seed=args.seed, sampler=args.sampler,
                      chunk=args.chunk, warmup_s=args.warmup)
@@ -157,7 +184,8 @@ def run_montecarlo(args, console) -> int:
     bar, update = _progress_bar(console, "montecarlo")
     tables = _fly(plan, out, args, bar, update, console)
     summary, files = mc.write_outputs(plan, tables["run"], out, csv=args.csv,
-                                      figures=not args.no_plots)
+                                      figures=not args.no_plots, html=args.html,
+                                      traces=traces)
     mc.render(summary, console)
     _finish(console, out, files, t0)
     return 0
@@ -170,6 +198,7 @@ def run_compare(args, console) -> int:
     from .engine import StudySpec, make_plan
 
     t0 = time.perf_counter()
+    traces = _traced(args)
     spec = StudySpec(arms={"a": (args.a, tuple(args.overrides_a)),
                            "b": (args.b, tuple(args.overrides_b))},
                      runs=args.runs, vary=_vary(args.vary), overrides=tuple(args.overrides),
@@ -183,7 +212,8 @@ def run_compare(args, console) -> int:
     bar, update = _progress_bar(console, "compare")
     tables = _fly(plan, out, args, bar, update, console)
     _, summary, files = cp.write_outputs(plan, tables["a"], tables["b"], out, csv=args.csv,
-                                         figures=not args.no_plots)
+                                         figures=not args.no_plots, html=args.html,
+                                         traces=traces)
     cp.render(summary, console)
     _finish(console, out, files, t0)
     return 0

@@ -11,11 +11,14 @@ paired (McNemar, exact binomial) test of their difference.
 Output folder (default ``out/compare-<a>-vs-<b>``): ``flights.parquet`` (``flight``,
 ``seed``, the varied keys, then ``a_<column>`` and ``b_<column>`` for every outcome column
 and ``d_<metric> = b - a``), ``summary.json``, figures (``fig_paired.png``,
-``fig_error_distribution.png``, ``fig_vs_<key>.png``), ``study.json`` and ``chunks/``.
+``fig_error_distribution.png``, ``fig_vs_<key>.png``), with ``html=True`` ``study.html``
+(:mod:`.page`), with ``traces=(i, ...)`` ``traces.parquet`` (those flights of both arms,
+:mod:`.traces`), ``study.json`` and ``chunks/``.
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -23,7 +26,7 @@ import numpy as np
 
 from .. import inflight
 from .engine import ARM_COLUMNS, Plan, StudySpec, make_plan, run_plan, study_document
-from .montecarlo import HEADLINE, METRIC_LABELS, _safe, write_table
+from .montecarlo import HEADLINE, METRIC_LABELS, _safe, _traces, write_table
 from .stats import BOOTSTRAP, describe, paired, wilson, win_rate
 
 __all__ = ["compare", "CompareResult", "summarize", "merge"]
@@ -106,8 +109,19 @@ def summarize(plan: Plan, df) -> dict:
     }
 
 
-def write_outputs(plan: Plan, a, b, out, csv: bool = False, figures: bool = True):
-    """Write the paired table, ``summary.json`` and the figures; return (table, summary, files)."""
+def arm_names(plan: Plan) -> tuple[str, str]:
+    """The two arms' names for figures and pages (``a: <name>``, ``b: <name>`` when equal)."""
+    na, nb = plan.arms["a"].name, plan.arms["b"].name
+    if na == nb:
+        na, nb = f"a: {na}", f"b: {nb}"
+    return na, nb
+
+
+def write_outputs(plan: Plan, a, b, out, csv: bool = False, figures: bool = True,
+                  html: bool = False, traces: Sequence[int] = (),
+                  trace_every: int | None = None):
+    """Write the paired table, ``summary.json``, the figures, ``traces.parquet`` (with
+    ``traces``) and ``study.html`` (with ``html``); return (table, summary, files)."""
     from ..output import write_json
     from . import figures as fg
 
@@ -116,10 +130,13 @@ def write_outputs(plan: Plan, a, b, out, csv: bool = False, figures: bool = True
     files = write_table(df, out, csv)
     summary = summarize(plan, df)
     files.append(write_json(out / "summary.json", summary))
+    traced = _traces(plan, {"a": a, "b": b}, traces, trace_every, out, files)
+    if html:
+        from .page import compare_page
+
+        files.append(compare_page(plan, a, b, summary, out / "study.html", traced))
     if figures:
-        na, nb = plan.arms["a"].name, plan.arms["b"].name
-        if na == nb:
-            na, nb = f"a: {na}", f"b: {nb}"
+        na, nb = arm_names(plan)
         both = (a["status"] == "ok").to_numpy() & (b["status"] == "ok").to_numpy()
         files.append(fg.paired_scatter(np.where(both, a[HEADLINE], np.nan),
                                        np.where(both, b[HEADLINE], np.nan),
@@ -137,26 +154,30 @@ def compare(a, b, runs: int, vary=(), *, overrides=(), overrides_a=(), overrides
             seed: int = 0, sampler: str = "random", chunk: int | None = None,
             warmup_s: float | None = None, workers: int | None = None,
             scheduler: str | None = None, client=None, out=None, resume: bool = False,
-            csv: bool = False, figures: bool = True, progress=None) -> CompareResult:
+            csv: bool = False, figures: bool = True, progress=None, html: bool = False,
+            traces: Sequence[int] = (), trace_every: int | None = None) -> CompareResult:
     """Fly scenarios ``a`` and ``b`` over the same ``runs`` sampled conditions and seeds.
 
     ``overrides`` apply to both, ``overrides_a`` / ``overrides_b`` to one of them (e.g. the
     same preset with its expert rules forced off).  The other parameters are those of
-    :func:`octopid.study.montecarlo.montecarlo`.
+    :func:`octopid.study.montecarlo.montecarlo` (``traces`` are traced in both arms).
     """
     from .sampling import parse_vary
+    from .traces import check_traces
 
     vary = tuple(parse_vary(v) if isinstance(v, str) else tuple(v) for v in vary)
     spec = StudySpec(arms={"a": (str(a), tuple(overrides_a)), "b": (str(b), tuple(overrides_b))},
                      runs=int(runs), vary=vary, overrides=tuple(overrides), seed=int(seed),
                      sampler=sampler, chunk=chunk, warmup_s=warmup_s)
     plan = make_plan(spec)
+    traces = check_traces(traces, plan.runs)  # before any flight
     if out is None:
         out = Path("out") / f"compare-{plan.arms['a'].name}-vs-{plan.arms['b'].name}"
     tables = run_plan(plan, out, workers=workers, scheduler=scheduler, client=client,
                       resume=resume, progress=progress)
     df, summary, files = write_outputs(plan, tables["a"], tables["b"], out, csv=csv,
-                                       figures=figures)
+                                       figures=figures, html=html, traces=traces,
+                                       trace_every=trace_every)
     return CompareResult(table=df, summary=summary, files=files, plan=plan)
 
 

@@ -13,12 +13,17 @@ Output folder (default ``out/montecarlo-<scenario name>``):
 * figures: ``fig_error_distribution.png`` (histogram and CDF of the RMS 3-D error),
   ``fig_vs_<key>.png`` (error and failure rate against each varied key),
   ``fig_failure_map.png`` (failure rate over pairs of varied keys, with two keys or more);
+* with ``html=True``: ``study.html``, the study page (:mod:`.page`; self-contained, opens
+  offline);
+* with ``traces=(i, ...)``: ``traces.parquet``, the decimated time series of those flights
+  (:mod:`.traces`), also shown on the study page;
 * ``study.json`` and ``chunks/`` (the finished chunks; ``resume=True`` continues from them).
 """
 
 from __future__ import annotations
 
 import re
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -104,8 +109,11 @@ def write_table(df, out: Path, csv: bool) -> list[Path]:
     return files
 
 
-def write_outputs(plan: Plan, df, out, csv: bool = False, figures: bool = True):
-    """Write the table, ``summary.json`` and the figures; return (summary, files)."""
+def write_outputs(plan: Plan, df, out, csv: bool = False, figures: bool = True,
+                  html: bool = False, traces: Sequence[int] = (),
+                  trace_every: int | None = None):
+    """Write the table, ``summary.json``, the figures, ``traces.parquet`` (with ``traces``)
+    and ``study.html`` (with ``html``); return (summary, files)."""
     from ..output import write_json
     from . import figures as fg
 
@@ -113,6 +121,11 @@ def write_outputs(plan: Plan, df, out, csv: bool = False, figures: bool = True):
     files = write_table(df, out, csv)
     summary = summarize(plan, df)
     files.append(write_json(out / "summary.json", summary))
+    traced = _traces(plan, {"run": df}, traces, trace_every, out, files)
+    if html:
+        from .page import montecarlo_page
+
+        files.append(montecarlo_page(plan, df, summary, out / "study.html", traced))
     if figures:
         dfs = {plan.arms["run"].name: df}
         files.append(fg.error_distribution(dfs, HEADLINE, METRIC_LABELS[HEADLINE],
@@ -126,11 +139,24 @@ def write_outputs(plan: Plan, df, out, csv: bool = False, figures: bool = True):
     return summary, files
 
 
+def _traces(plan: Plan, tables: dict, flights: Sequence[int], every: int | None, out: Path,
+            files: list) -> list:
+    """Trace ``flights`` of every arm and write ``traces.parquet`` (nothing without flights)."""
+    if not flights:
+        return []
+    from .traces import trace_study, write_traces
+
+    traced = trace_study(plan, tables, flights, every)
+    files.append(write_traces(traced, out / "traces.parquet"))
+    return traced
+
+
 def montecarlo(scenario, runs: int, vary=(), *, overrides=(), seed: int = 0,
                sampler: str = "random", chunk: int | None = None,
                warmup_s: float | None = None, workers: int | None = None,
                scheduler: str | None = None, client=None, out=None, resume: bool = False,
-               csv: bool = False, figures: bool = True, progress=None) -> MonteCarloResult:
+               csv: bool = False, figures: bool = True, progress=None, html: bool = False,
+               traces: Sequence[int] = (), trace_every: int | None = None) -> MonteCarloResult:
     """Fly ``runs`` sampled flights of ``scenario`` on Dask and write their statistics.
 
     Parameters
@@ -154,6 +180,10 @@ def montecarlo(scenario, runs: int, vary=(), *, overrides=(), seed: int = 0,
     resume : continue the study already in ``out``.
     csv, figures : also write ``flights.csv``; draw the figures.
     progress : ``progress(done, total, elapsed_s)`` after every chunk.
+    html : also write ``study.html``, the study page.
+    traces : flight indices to trace (``traces.parquet``, and on the page); checked
+        before any flight runs.
+    trace_every : control steps per traced row (default: one row per 10 ms of flight).
 
     Raises
     ------
@@ -161,17 +191,20 @@ def montecarlo(scenario, runs: int, vary=(), *, overrides=(), seed: int = 0,
         Bad input, before any flight runs (one line).
     """
     from .sampling import parse_vary
+    from .traces import check_traces
 
     vary = tuple(parse_vary(v) if isinstance(v, str) else tuple(v) for v in vary)
     spec = StudySpec(arms={"run": str(scenario)}, runs=int(runs), vary=vary,
                      overrides=tuple(overrides), seed=int(seed), sampler=sampler, chunk=chunk,
                      warmup_s=warmup_s)
     plan = make_plan(spec)
+    traces = check_traces(traces, plan.runs)  # before any flight
     out = Path(out) if out is not None else Path("out") / f"montecarlo-{plan.arms['run'].name}"
     tables = run_plan(plan, out, workers=workers, scheduler=scheduler, client=client,
                       resume=resume, progress=progress)
     df = tables["run"]
-    summary, files = write_outputs(plan, df, out, csv=csv, figures=figures)
+    summary, files = write_outputs(plan, df, out, csv=csv, figures=figures, html=html,
+                                   traces=traces, trace_every=trace_every)
     return MonteCarloResult(table=df, summary=summary, files=files, plan=plan)
 
 
