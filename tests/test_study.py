@@ -577,9 +577,14 @@ def test_cli_html_and_traces(tmp_path):
 
 def test_cli_ctrl_c_then_resume_gives_the_uninterrupted_table(client, tmp_path):
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) mid-study: exit 130,
-    the chunks so far stay on disk, no worker is left; --resume completes the same table."""
+    the chunks so far stay on disk, no worker is left; --resume completes the same table.
+
+    The workers fly faster than the client writes chunks, so chunks of short flights all
+    land within a few tens of ms of the third one and a SIGINT under load could find the
+    study done.  Chunks of 3 flights of 60 s (180 000 steps, about 0.1 s each) leave about
+    2 s of flying (idle machine; more under load) after the third chunk is written."""
     out = tmp_path / "mc"
-    args = ["montecarlo", "paper-tuned", "--runs", "96", "--set", "timing.duration_s=8",
+    args = ["montecarlo", "paper-tuned", "--runs", "96", "--set", "timing.duration_s=60",
             "--vary", "airframe.mass_kg=uniform(7.6, 9.4)", "--seed", "3", "--chunk", "3",
             "--workers", "2", "--no-plots", "--out", str(out)]
     env = dict(os.environ, PYTHONPATH=SRC)
@@ -600,7 +605,7 @@ def test_cli_ctrl_c_then_resume_gives_the_uninterrupted_table(client, tmp_path):
     r = _cli(*args, "--resume", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     want = montecarlo("paper-tuned", 96, ["airframe.mass_kg=uniform(7.6, 9.4)"],
-                      overrides=["timing.duration_s=8"], seed=3, client=client,
+                      overrides=["timing.duration_s=60"], seed=3, client=client,
                       out=tmp_path / "ref", figures=False)
     pd.testing.assert_frame_equal(pd.read_parquet(out / "flights.parquet"), want.table,
                                   check_exact=True)
