@@ -581,8 +581,9 @@ def test_cli_ctrl_c_then_resume_gives_the_uninterrupted_table(client, tmp_path):
 
     The workers fly faster than the client writes chunks, so chunks of short flights all
     land within a few tens of ms of the third one and a SIGINT under load could find the
-    study done.  Chunks of 3 flights of 60 s (180 000 steps, about 0.1 s each) leave about
-    2 s of flying (idle machine; more under load) after the third chunk is written."""
+    study done.  Chunks of 3 flights of 60 s (180 000 steps, about 0.1 s each) leave 1.4-1.9 s
+    of flying after the third chunk is written (measured, load 3; longer under load), and
+    6-9 of the 32 chunks were on disk at the interrupt."""
     out = tmp_path / "mc"
     args = ["montecarlo", "paper-tuned", "--runs", "96", "--set", "timing.duration_s=60",
             "--vary", "airframe.mass_kg=uniform(7.6, 9.4)", "--seed", "3", "--chunk", "3",
