@@ -8,10 +8,12 @@
 * :mod:`.cluster`: a local Dask cluster of processes, or an existing scheduler;
 * :mod:`.stats`, :mod:`.figures`: bootstrap and Wilson intervals, Wilcoxon tests, figures;
 * :mod:`.montecarlo`, :mod:`.compare`: the two studies and their outputs;
+* :mod:`.traces`, :mod:`.page`: ``--traces`` (time series of chosen flights,
+  ``traces.parquet``) and ``--html`` (the study page, ``study.html``);
 * :mod:`.command`: their command-line options and progress bar.
 
 Nothing heavy (Dask, pandas, pyarrow) is imported until a study runs.
 """
 
 __all__ = ["sampling", "engine", "cluster", "stats", "figures", "montecarlo", "compare",
-           "command"]
+           "traces", "page", "command"]
