@@ -144,42 +144,63 @@ def cascade_step(s, ref, par, st, lim, ff, mass, g, ts, u_out, gamma_out, att_re
     phi = s[6]
     theta = s[7]
     psi = s[8]
-    # navigation, eq. 28 (+ optional feed-forward of the reference derivatives)
-    ux = axis_step(par, st, AX_X, ref[R_X] - x, x, ts)
-    uy = axis_step(par, st, AX_Y, ref[R_Y] - y, y, ts)
-    if ff[FF_ON] != 0.0:
-        ux += ff[FF_VEL_X] * ref[R_VX] + ff[FF_ACC_XY] * ref[R_AX]
-        uy += ff[FF_VEL_Y] * ref[R_VY] + ff[FF_ACC_XY] * ref[R_AY]
-    # eq. 29 with the saturation of Table 4
-    sps = math.sin(psi)
-    cps = math.cos(psi)
-    phi_d, c1 = _sat(sps * ux - cps * uy, lim[L_PHI_D_MIN], lim[L_PHI_D_MAX])
-    theta_d, c2 = _sat(cps * ux + sps * uy, lim[L_THETA_D_MIN], lim[L_THETA_D_MAX])
-    if c1 or c2:
-        flags |= SAT_TILT_REF
-    # altitude, eq. 24, eq. 23 (z up), eq. 25
-    uz = axis_step(par, st, AX_Z, ref[R_Z] - z, z, ts)
-    if ff[FF_ON] != 0.0:
-        uz += ff[FF_VEL_Z] * ref[R_VZ] + ff[FF_ACC_Z] * ref[R_AZ]
-    f_cmd = mass * (g + uz) / (math.cos(theta_d) * math.cos(phi_d))
-    f_sat, c3 = _sat(f_cmd, lim[L_THRUST_MIN], lim[L_THRUST_MAX])
-    if c3:
-        flags |= SAT_THRUST_CMD
-    # attitude, eq. 26 and eq. 27
-    uphi = axis_step(par, st, AX_PHI, phi_d - phi, phi, ts)
-    uth = axis_step(par, st, AX_THETA, theta_d - theta, theta, ts)
-    upsi = axis_step(par, st, AX_PSI, _wrap_pi(ref[R_PSI] - psi), psi, ts)
+    # The six axes run in one loop with a single call site, so the axis controller (the
+    # Expert PID with its rules, or the classic PID) is compiled once instead of six times;
+    # the order of the arithmetic is that of the cascade, written out: x, y, their
+    # feed-forward, eq. 29, z, its feed-forward, eq. 23, then phi, theta, psi.
+    phi_d = 0.0
+    theta_d = 0.0
+    f_cmd = 0.0
+    f_sat = 0.0
+    for k in range(6):
+        if k == AX_X:  # navigation, eq. 28
+            e = ref[R_X] - x
+            yk = x
+        elif k == AX_Y:
+            e = ref[R_Y] - y
+            yk = y
+        elif k == AX_Z:
+            if ff[FF_ON] != 0.0:  # (+ optional feed-forward of the reference derivatives)
+                u_out[AX_X] += ff[FF_VEL_X] * ref[R_VX] + ff[FF_ACC_XY] * ref[R_AX]
+                u_out[AX_Y] += ff[FF_VEL_Y] * ref[R_VY] + ff[FF_ACC_XY] * ref[R_AY]
+            ux = u_out[AX_X]
+            uy = u_out[AX_Y]
+            # eq. 29 with the saturation of Table 4
+            sps = math.sin(psi)
+            cps = math.cos(psi)
+            phi_d, c1 = _sat(sps * ux - cps * uy, lim[L_PHI_D_MIN], lim[L_PHI_D_MAX])
+            theta_d, c2 = _sat(cps * ux + sps * uy, lim[L_THETA_D_MIN], lim[L_THETA_D_MAX])
+            if c1 or c2:
+                flags |= SAT_TILT_REF
+            # altitude, eq. 24
+            e = ref[R_Z] - z
+            yk = z
+        elif k == AX_PHI:
+            if ff[FF_ON] != 0.0:
+                u_out[AX_Z] += ff[FF_VEL_Z] * ref[R_VZ] + ff[FF_ACC_Z] * ref[R_AZ]
+            # eq. 23 (z up), eq. 25
+            f_cmd = mass * (g + u_out[AX_Z]) / (math.cos(theta_d) * math.cos(phi_d))
+            f_sat, c3 = _sat(f_cmd, lim[L_THRUST_MIN], lim[L_THRUST_MAX])
+            if c3:
+                flags |= SAT_THRUST_CMD
+            # attitude, eq. 26 and eq. 27
+            e = phi_d - phi
+            yk = phi
+        elif k == AX_THETA:
+            e = theta_d - theta
+            yk = theta
+        else:
+            e = _wrap_pi(ref[R_PSI] - psi)
+            yk = psi
+        u_out[k] = axis_step(par, st, k, e, yk, ts)
+    uphi = u_out[AX_PHI]
+    uth = u_out[AX_THETA]
+    upsi = u_out[AX_PSI]
     mphi, c4 = _sat(uphi, lim[L_U_PHI_MIN], lim[L_U_PHI_MAX])
     mth, c5 = _sat(uth, lim[L_U_THETA_MIN], lim[L_U_THETA_MAX])
     mpsi, c6 = _sat(upsi, lim[L_U_PSI_MIN], lim[L_U_PSI_MAX])
     if c4 or c5 or c6:
         flags |= SAT_MOMENT
-    u_out[0] = ux
-    u_out[1] = uy
-    u_out[2] = uz
-    u_out[3] = uphi
-    u_out[4] = uth
-    u_out[5] = upsi
     gamma_out[0] = f_sat
     gamma_out[1] = mphi
     gamma_out[2] = mth
