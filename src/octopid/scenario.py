@@ -693,7 +693,7 @@ class SE3Spec(_Model):
     kR: Gain3 = [332.0, 332.0, 660.0]
     kOmega: Gain3 = [29.9, 29.9, 59.4]
     ki: NonNeg | Annotated[list[NonNeg], Field(min_length=3, max_length=3)] = 0.0
-    integrator_limit_N: Annotated[float, BeforeValidator(_number), Field(gt=0.0)] = math.inf
+    integrator_limit_N: Annotated[float, BeforeValidator(_limit), Field(gt=0.0)] = math.inf
     tilt_max_rad: Annotated[float, BeforeValidator(_number), Field(gt=0.0, lt=math.pi / 2)] | None = None
     omega_feedforward: bool = False
 
@@ -711,7 +711,7 @@ class LQRSpec(_Model):
     r_wrench: Annotated[list[Pos], Field(min_length=4, max_length=4)] = [0.01, 0.25, 0.25, 0.25]
     integral: bool = True
     q_integral: NonNeg | Annotated[list[NonNeg], Field(min_length=3, max_length=3)] = 100.0
-    integrator_limit_m_s: Annotated[float, BeforeValidator(_number), Field(gt=0.0)] = 2.0
+    integrator_limit_m_s: Annotated[float, BeforeValidator(_limit), Field(gt=0.0)] = 2.0
     acceleration_feedforward: bool = True
 
 
