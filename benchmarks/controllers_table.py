@@ -23,9 +23,10 @@ from octopid.metrics import compute_metrics
 ROWS = (
     ("Expert PID, Tables 2-3 verbatim", "paper", ()),
     ("Expert PID, tuned", "paper-tuned", ()),
+    ("Expert PID, tuned + acceleration feed-forward", "paper-tuned-ff", ()),
     ("classic PID, tuned (same budget)", "paper-tuned-classic", ()),
     ("classic PID, hand-tuned", "helix-classic", ()),
-    ("classic PID + acceleration feed-forward", "helix-classic", ("controller.ff_acceleration=true",)),
+    ("classic PID, hand-tuned + acceleration feed-forward", "helix-classic-ff", ()),
     ("SE(3), Omega_d = 0", "paper-se3", ()),
     ("SE(3), Omega_d by differences", "paper-se3", ("controller.se3.omega_feedforward=true",)),
     ("LQR + position integral", "helix-lqr", ()),

@@ -2,9 +2,9 @@
 
 The random policy samples normalised wrenches and loses the vehicle within a second.  The
 "PID" policy is the scenario's own Sec. 4 cascade (``control.cascade.cascade_step``, the hover
-preset's classic PIDs) computed in Python from the observation and sent as the wrench
-action: it flies the same hover as ``octopid run hover`` (up to the float32 observation).
-Nothing is trained.
+preset's classic PIDs) computed in Python from the (float32) observation and sent as the
+wrench action: it flies the hover of ``octopid run hover`` from the environment's randomised
+start.  Nothing is trained.
 
     python examples/gym_rollout.py [--seed 0]
 """
