@@ -196,16 +196,18 @@ def _rollout_single(seed, actions, overrides, **kw):
     return out
 
 
+@pytest.mark.parametrize("parallel", [False, True], ids=["serial", "prange"])
 @pytest.mark.parametrize("world", [False, True], ids=["nominal", "wind+sensors"])
 @pytest.mark.parametrize("action", og.ACTIONS)
-def test_vector_env_gives_the_same_trajectories_as_single_envs(action, world):
+def test_vector_env_gives_the_same_trajectories_as_single_envs(action, world, parallel):
     N, T = 3, 60
     # 20 steps: truncation and autoreset inside T
     overrides = ["timing.duration_s=0.02", *(WORLD if world else [])]
     kw = dict(action=action, initial_position_noise_m=0.3, initial_attitude_noise_rad=0.1,
               max_position_error_m=2.0)
-    venv = gymnasium.make_vec("octopid/Hover-v0", num_envs=N, overrides=overrides, **kw)
-    assert isinstance(venv, og.OctopidVectorEnv)
+    venv = gymnasium.make_vec("octopid/Hover-v0", num_envs=N, overrides=overrides,
+                              parallel=parallel, **kw)
+    assert isinstance(venv, og.OctopidVectorEnv) and venv.parallel == parallel
     rng = np.random.default_rng(11)
     n_act = venv.single_action_space.shape[0]
     acts = rng.uniform(-1, 1, size=(T, N, n_act)).astype(np.float32)

@@ -81,8 +81,12 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 from numba import njit, prange
+from numba.core import types
+from numba.extending import overload
 
+from ._borrow import borrow
 from .allocation import A_WMAX, A_WMIN, MODE_DIRECT
+from .bundle import Bundle  # noqa: F401  (the prange bodies name the tuple types they capture)
 from .control.layout import (
     CTRL_EXTERNAL,
     EXT_GAMMA,
@@ -107,6 +111,7 @@ from .sim import (
     FV_T_END,
     IV_STEP,
     ST_OK,
+    Logs,  # noqa: F401
     Work,
     _divergence,
     _init_work,
@@ -120,6 +125,11 @@ from .world.sensors import _sense, new_sensor_state
 from .world.wind import _wind_init
 
 __all__ = ["OctopidEnv", "OctopidVectorEnv", "OBS_NAMES", "REWARD_WEIGHTS", "ACTIONS", "ENV_IDS"]
+
+#: at least this many vehicle-steps per vector step run on threads (``parallel=None``); on
+#: this 2-core machine, idle, the threads win from about 64 flights and clearly from 256
+#: (``benchmarks/bench_gym.py``, docs/controllers.md)
+PARALLEL_MIN_STEPS = 256
 
 OBS_NAMES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r",
              "ex", "ey", "ez", "epsi", "vx_d", "vy_d", "vz_d")
@@ -249,30 +259,86 @@ def _env_reset(b, wk, x0, rng0, ws0, ss0, a_hover, weights, obs):
     return st
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _row(w, j):
-    """Flight ``j`` of stacked work arrays, as a :class:`~octopid.sim.Work` of row views
-    (every field in ``Work._fields`` order; ``tests/test_gym.py`` checks the order)."""
-    return Work(w.s[j], w.w[j], w.st[j], w.cst[j], w.s_meas[j], w.ref[j], w.u[j], w.gamma[j],
-                w.att[j], w.w_cmd[j], w.w_phys[j], w.w_drag[j], w.plant[j], w.health[j],
-                w.stuck[j], w.applied[j], w.wind[j], w.ws[j], w.ss[j], w.rng[j], w.iv[j],
-                w.fv[j], w.s_next[j], w.w_next[j], w.k1[j], w.k2[j], w.k3[j], w.k4[j], w.tmp[j],
-                w.a6[j], w.s1[j], w.s2[j], w.s3[j], w.wbuf[j])
+def _row_work(w, j):  # pragma: no cover - replaced by the overload in compiled code
+    """Flight ``j`` of stacked work arrays, as a :class:`~octopid.sim.Work` of row views."""
+    return Work(*(a[j] for a in w))
+
+
+@overload(_row_work, inline="always")
+def _ov_row_work(w, j):
+    """Generated from ``Work``'s own field list (``Work(w.s[j], w.w[j], ...)``): a row of a
+    C-contiguous (N, *shape) array is a C-contiguous view, so the flight's ``Work`` has the
+    numba types of a single flight's and ``_env_step`` / ``sim._run`` compile once for both."""
+    if not isinstance(w, types.BaseNamedTuple):
+        return None
+    args = ", ".join(f"w.{name}[j]" for name in w.fields)
+    scope = {"Work": Work}
+    exec(f"def impl(w, j):\n    return Work({args})\n", scope)  # noqa: S102 - own field names
+    return scope["impl"]
+
+
+def _borrowed(t):  # pragma: no cover - replaced by the overload in compiled code
+    """The NamedTuple ``t`` with every array field replaced by a borrowed view."""
+    return t
+
+
+@overload(_borrowed, inline="always")
+def _ov_borrowed(t):
+    """Generated from the tuple type's fields: ``cls(borrow(t.a), t.scalar, ...)``.
+
+    Why: every ``sim._run`` call takes the bundle's, the logs' and the work's arrays out of
+    their tuples, and numba reference-counts each (an atomic increment and decrement).  In a
+    ``prange`` over flights these counters are shared by the threads (one bundle, one stacked
+    work), and the contended atomics cost more than a control step (measured: about 5 us per
+    vehicle-step on 2 threads).  Borrowed views (``_borrow.borrow``) have no owner, so the
+    counting is a null check; the arrays stay alive for the whole call (its arguments).
+    """
+    if not isinstance(t, types.BaseNamedTuple):
+        return None
+    args = ", ".join(f"borrow(t.{name})" if isinstance(ty, types.Array) else f"t.{name}"
+                     for name, ty in zip(t.fields, t.types, strict=True))
+    cls = t.instance_class
+    # the class under its own name: a prange body that captures the tuple names its type
+    scope = {cls.__name__: cls, "borrow": borrow}
+    exec(f"def impl(t):\n    return {cls.__name__}({args})\n", scope)  # noqa: S102 - own field names
+    return scope["impl"]
 
 
 @njit(cache=True, error_model="numpy")
 def _row_of(w, j):
-    """:func:`_row` callable from Python (tests)."""
-    return _row(w, j)
+    """:func:`_row_work` callable from Python (tests)."""
+    return _row_work(w, j)
+
+
+@njit(cache=True, error_model="numpy")
+def _vec_step_serial(b, wks, lg, acc, k, A, mode, lo, hi, a_hover, weights, active, obs, rew,
+                     status, steps):
+    """:func:`_vec_step` on the calling thread only (a few flights: no thread wake-ups)."""
+    bb = _borrowed(b)
+    wb = _borrowed(wks)
+    lb = _borrowed(lg)
+    ab = borrow(acc)
+    for j in range(A.shape[0]):
+        if active[j]:
+            r, st, n = _env_step(bb, _row_work(wb, j), lb, ab, k, A[j], mode, lo, hi, a_hover,
+                                 weights, obs[j])
+            rew[j] = r
+            status[j] = st
+            steps[j] = n
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
 def _vec_step(b, wks, lg, acc, k, A, mode, lo, hi, a_hover, weights, active, obs, rew, status,
               steps):
-    """:func:`_env_step` for every active flight, in parallel (``numba.prange``)."""
+    """:func:`_env_step` for every active flight, in parallel (``numba.prange``), on borrowed
+    views of the shared bundle, logs and stacked work (:func:`_ov_borrowed`)."""
+    bb = _borrowed(b)
+    wb = _borrowed(wks)
+    lb = _borrowed(lg)
+    ab = borrow(acc)
     for j in prange(A.shape[0]):
         if active[j]:
-            r, st, n = _env_step(b, _row(wks, j), lg, acc, k, A[j], mode, lo, hi, a_hover,
+            r, st, n = _env_step(bb, _row_work(wb, j), lb, ab, k, A[j], mode, lo, hi, a_hover,
                                  weights, obs[j])
             rew[j] = r
             status[j] = st
@@ -282,10 +348,12 @@ def _vec_step(b, wks, lg, acc, k, A, mode, lo, hi, a_hover, weights, active, obs
 @njit(cache=True, error_model="numpy", parallel=True)
 def _vec_reset(b, wks, mask, X0, RNG0, WS0, SS0, a_hover, weights, obs, status, steps):
     """:func:`_env_reset` for every flight in ``mask``."""
+    bb = _borrowed(b)
+    wb = _borrowed(wks)
     for j in prange(X0.shape[0]):
         if mask[j]:
-            status[j] = _env_reset(b, _row(wks, j), X0[j], RNG0[j], WS0[j], SS0[j], a_hover,
-                                   weights, obs[j])
+            status[j] = _env_reset(bb, _row_work(wb, j), X0[j], RNG0[j], WS0[j], SS0[j],
+                                   a_hover, weights, obs[j])
             steps[j] = 0
 
 
@@ -544,7 +612,15 @@ class OctopidVectorEnv(VectorEnv):
     The flights' work arrays are stacked (flight first); :func:`_vec_step` runs
     :func:`_env_step` for every flight in a ``numba.prange`` loop, so there is no Python
     loop per vehicle in ``step`` (only over the few flights being reset).  Parameters as
-    :class:`OctopidEnv`, plus ``num_envs``.  Autoreset: next step.
+    :class:`OctopidEnv`, plus ``num_envs`` and ``parallel`` (None: threads when a vector
+    step holds at least ``PARALLEL_MIN_STEPS`` vehicle-steps, ``num_envs * action_repeat``;
+    else the same loop on the calling thread, :func:`_vec_step_serial`: waking the threads
+    costs more than a few flights).  Autoreset: next step.
+
+    numba's OpenMP workers spin between parallel regions by default: fastest on idle cores,
+    but on a machine shared with other jobs the spinning workers and the caller's policy
+    compete for the cores; ``OMP_WAIT_POLICY=PASSIVE`` (set before the first step) then
+    gives steadier, if lower, rates (docs/controllers.md has both measurements).
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
@@ -552,7 +628,7 @@ class OctopidVectorEnv(VectorEnv):
     def __init__(self, num_envs=8, scenario="hover", overrides=(), action="wrench",
                  action_repeat=1, reward_weights=None, initial_position_noise_m=0.1,
                  initial_attitude_noise_rad=0.05, max_position_error_m=5.0, render_mode=None,
-                 base_overrides=()):
+                 base_overrides=(), parallel=None):
         if isinstance(num_envs, bool) or not isinstance(num_envs, int | np.integer) or num_envs < 1:
             raise ValueError(f"num_envs: got {num_envs!r}; expected an integer >= 1")
         if render_mode is not None:
@@ -562,6 +638,10 @@ class OctopidVectorEnv(VectorEnv):
                            initial_position_noise_m, initial_attitude_noise_rad,
                            max_position_error_m)
         self.num_envs = int(num_envs)
+        if parallel is None:
+            parallel = self.num_envs * self.cfg.action_repeat >= PARALLEL_MIN_STEPS
+        self.parallel = bool(parallel)
+        self._step_kernel = _vec_step if self.parallel else _vec_step_serial
         self.single_observation_space, self.single_action_space = self.cfg.spaces()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
@@ -616,9 +696,10 @@ class OctopidVectorEnv(VectorEnv):
         if resetting.any():
             self._reset_flights(resetting)
         active = ~resetting
-        _vec_step(self.bundle, self._wks, self.cfg.logs, self.cfg.acc, self.cfg.action_repeat,
-                  A, self.cfg.mode, self.cfg.lo, self.cfg.hi, self.cfg.a_hover,
-                  self.cfg.weights, active, self._obs, self._rew, self._status, self._steps)
+        c = self.cfg
+        self._step_kernel(self.bundle, self._wks, c.logs, c.acc, c.action_repeat, A, c.mode,
+                          c.lo, c.hi, c.a_hover, c.weights, active, self._obs, self._rew,
+                          self._status, self._steps)
         rew = np.where(active, self._rew, 0.0)
         term = active & (self._status != ST_OK)
         trunc = active & ~term & (self._steps >= self.cfg.n_steps)
