@@ -24,6 +24,7 @@ ROWS = (
     ("Expert PID, Tables 2-3 verbatim", "paper", ()),
     ("Expert PID, tuned", "paper-tuned", ()),
     ("Expert PID, tuned + acceleration feed-forward", "paper-tuned-ff", ()),
+    ("Expert PID, tuned with the paper's rule orderings", "paper-tuned-structured", ()),
     ("classic PID, tuned (same budget)", "paper-tuned-classic", ()),
     ("classic PID, hand-tuned", "helix-classic", ()),
     ("classic PID, hand-tuned + acceleration feed-forward", "helix-classic-ff", ()),
