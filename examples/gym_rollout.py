@@ -1,6 +1,6 @@
 """Two rollouts through octopid's Gymnasium environment: random actions, then the cascade.
 
-The random policy samples normalised wrenches and loses the vehicle within a second.  The
+The random policy samples normalised wrenches and loses the vehicle within two seconds.  The
 "PID" policy is the scenario's own Sec. 4 cascade (``control.cascade.cascade_step``, the hover
 preset's classic PIDs) computed in Python from the (float32) observation and sent as the
 wrench action: it flies the hover of ``octopid run hover`` from the environment's randomised

@@ -126,9 +126,10 @@ from .world.wind import _wind_init
 
 __all__ = ["OctopidEnv", "OctopidVectorEnv", "OBS_NAMES", "REWARD_WEIGHTS", "ACTIONS", "ENV_IDS"]
 
-#: at least this many vehicle-steps per vector step run on threads (``parallel=None``); on
-#: this 2-core machine, idle, the threads win from about 64 flights and clearly from 256
-#: (``benchmarks/bench_gym.py``, docs/controllers.md)
+#: at least this many vehicle-steps per vector step run on threads (``parallel=None``); set
+#: from an idle 2-core measurement (threads ahead from about 64 flights); with other jobs on
+#: the cores the serial loop was faster up to 256 flights and often at 1024
+#: (``benchmarks/bench_gym.py``, docs/controllers.md): pass ``parallel=False`` there
 PARALLEL_MIN_STEPS = 256
 
 OBS_NAMES = ("x", "y", "z", "vx", "vy", "vz", "phi", "theta", "psi", "p", "q", "r",
