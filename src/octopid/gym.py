@@ -618,10 +618,11 @@ class OctopidVectorEnv(VectorEnv):
     else the same loop on the calling thread, :func:`_vec_step_serial`: waking the threads
     costs more than a few flights).  Autoreset: next step.
 
-    numba's OpenMP workers spin between parallel regions by default: fastest on idle cores,
-    but on a machine shared with other jobs the spinning workers and the caller's policy
-    compete for the cores; ``OMP_WAIT_POLICY=PASSIVE`` (set before the first step) then
-    gives steadier, if lower, rates (docs/controllers.md has both measurements).
+    numba's OpenMP workers spin between parallel regions by default, and on a machine shared
+    with other jobs the spinning workers compete for the cores; ``OMP_WAIT_POLICY=PASSIVE``
+    (set before the first step) stops the spinning.  On this shared 2-core machine the
+    serial loop was faster than the threads in nearly every measurement with either policy
+    (docs/controllers.md): there, pass ``parallel=False``.
     """
 
     metadata = {"render_modes": [], "autoreset_mode": AutoresetMode.NEXT_STEP}
