@@ -254,3 +254,8 @@ def test_octopid_run_flies_the_new_presets(tmp_path):
                            capture_output=True, text=True)
         assert p.returncode == 0, p.stderr
         assert (tmp_path / name / "metrics.json").is_file()
+        # the summary names the controller that flew, not "classic PIDs"
+        kind = name.split("-")[1]
+        text = " ".join(p.stdout.split())
+        assert f"expert rules: none (controller kind '{kind}', not the PID cascade)" in text
+        assert "classic PIDs" not in text

@@ -438,7 +438,7 @@ def summary_table(metrics: dict, title: str):
     return table
 
 
-def _key_figures(metrics: dict) -> list[str]:
+def _key_figures(metrics: dict, controller: str = "cascade") -> list[str]:
     th = metrics["thrust"]
     sat = metrics["saturation"]
 
@@ -459,7 +459,9 @@ def _key_figures(metrics: dict) -> list[str]:
         f"time with a rotor at its limit {100 * (sat.get('rotor') or 0):.1f}%, thrust saturated "
         f"{100 * (sat.get('thrust') or 0):.1f}%, tilt reference saturated "
         f"{100 * (sat.get('tilt_ref') or 0):.1f}%, moment saturated {100 * (sat.get('moment') or 0):.1f}%",
-        "expert rules: " + ("; ".join(rules) if rules else "none (classic PIDs)"),
+        "expert rules: " + ("; ".join(rules) if rules else
+                            "none (classic PIDs)" if controller == "cascade" else
+                            f"none (controller kind {controller!r}, not the PID cascade)"),
     ]
 
 
@@ -569,7 +571,7 @@ def _cmd_run(args) -> int:
         folder.commit()
     con = _console()
     con.print(summary_table(metrics, f"octopid run {sc.name}"))
-    for line in _key_figures(metrics):
+    for line in _key_figures(metrics, str(result.meta.get("controller", "cascade"))):
         con.print(line)
     meta = result.meta
     simulated = meta["diverged_at_s"] if result.diverged else meta["duration_s"]
