@@ -24,7 +24,7 @@ flew.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from typing import NamedTuple
+from typing import TYPE_CHECKING, NamedTuple
 
 import numba
 import numpy as np
@@ -41,11 +41,20 @@ from .sim import IV_STEP, Logs, _log_buffers, _new_work, _run, run_bundle
 __all__ = ["StackedBundle", "BatchResult", "BundleShapeError", "stack_bundles", "run_batch",
            "trace_flights"]
 
-#: the batch's parameters: every ``Bundle`` field with a leading flight axis (scalars: 1-D)
-StackedBundle = NamedTuple("StackedBundle", [(name, np.ndarray) for name in Bundle._fields])
-StackedBundle.__module__ = __name__
-StackedBundle.__doc__ = ("Every :class:`~octopid.bundle.Bundle` field stacked along a leading "
-                         "flight axis: arrays (N, *shape), scalars (N,).")
+if TYPE_CHECKING:
+    class StackedBundle(tuple[np.ndarray, ...]):
+        """What a type checker sees of the generated class below (its field list is not a
+        literal): a tuple of arrays whose every field, a ``Bundle`` field name, is an array."""
+
+        def __new__(cls, *fields: np.ndarray, **named: np.ndarray) -> StackedBundle: ...
+
+        def __getattr__(self, name: str) -> np.ndarray: ...
+else:
+    #: the batch's parameters: every ``Bundle`` field with a leading flight axis (scalars: 1-D)
+    StackedBundle = NamedTuple("StackedBundle", [(name, np.ndarray) for name in Bundle._fields])
+    StackedBundle.__module__ = __name__
+    StackedBundle.__doc__ = ("Every :class:`~octopid.bundle.Bundle` field stacked along a "
+                             "leading flight axis: arrays (N, *shape), scalars (N,).")
 
 
 class BundleShapeError(ValueError):
@@ -246,7 +255,9 @@ def run_batch(bundles, hover_speed_rad_s, t_warmup_s=10.0, *, chunk: int | None 
     step = n if chunk is None else max(1, int(chunk))
     old = numba.get_num_threads()
     if threads is not None:
-        numba.set_num_threads(max(1, min(int(threads), numba.config.NUMBA_NUM_THREADS)))
+        # numba.config.NUMBA_NUM_THREADS, which numba's config loader sets through globals()
+        most = int(vars(numba.config)["NUMBA_NUM_THREADS"])
+        numba.set_num_threads(max(1, min(int(threads), most)))
     # flights go to the threads one at a time: a diverged flight ends early, and static
     # shares would leave threads idle (a with-block in the kernel would not cache)
     old_chunk = numba.set_parallel_chunksize(1)

@@ -281,7 +281,8 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
-_stopping = []  # (time, signal) of the last interrupt raised (a list: set from the handler)
+#: (time, signal) of the last interrupt raised (a list: set from the handler)
+_stopping: list[tuple[float, int]] = []
 #: seconds after an interrupt during which further signals are ignored (the clean-up)
 CLEANUP_GRACE_S = 5.0
 

@@ -23,7 +23,8 @@ Conventions
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Iterable, Mapping
+from typing import Any
 
 import numpy as np
 
@@ -101,7 +102,7 @@ def _resolve_bands(settle_band) -> dict[str, float]:
                 f"compute_metrics: settle_band has unknown axes {sorted(unknown)}; "
                 f"expected keys among {list(AXES)}"
             )
-        items = settle_band.items()
+        items: Iterable[tuple[str, Any]] = settle_band.items()
     else:
         items = ((a, settle_band) for a in AXES)
     for axis, band in items:

@@ -353,10 +353,17 @@ class RunFolder:
         self.force = force
         self.option = option
         self.marker = marker
-        self.work: Path | None = None
+        self._work: Path | None = None
         self._lock_fd: int | None = None
         self._lock_path = self.path.parent / f".{self.path.name}.lock"
         self._committed = False
+
+    @property
+    def work(self) -> Path:
+        """The hidden folder the files are written into (it becomes ``path`` at commit)."""
+        if self._work is None:
+            raise RuntimeError("RunFolder.work: the folder is not open; use it in a with-block")
+        return self._work
 
     # ---------------------------------------------------------------- checks and lock
     def _fail(self, why: str):
@@ -451,9 +458,9 @@ class RunFolder:
                 shutil.rmtree(stale, ignore_errors=True)
             self._check_contents()
             try:
-                self.work = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.octopid-",
+                self._work = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.octopid-",
                                                   dir=self.path.parent))
-                os.chmod(self.work, 0o777 & ~_umask())
+                os.chmod(self._work, 0o777 & ~_umask())
             except OSError as exc:
                 self._fail(f"cannot create a folder next to it ({exc.strerror})")
         except BaseException:
@@ -470,18 +477,18 @@ class RunFolder:
             ``path``.
         """
         old = None
-        assert self.work is not None, "commit() of a folder that was never opened"
+        work = self.work  # raises for a folder that was never opened
         if self.path.exists():
-            if _exchange(self.work, self.path):
-                old = self.work
+            if _exchange(work, self.path):
+                old = work
             else:
                 old = Path(tempfile.mkdtemp(prefix=f".{self.path.name}.octopid-old-",
                                             dir=self.path.parent))
                 os.rmdir(old)
                 os.rename(self.path, old)
-                os.rename(self.work, self.path)
+                os.rename(work, self.path)
         else:
-            os.rename(self.work, self.path)
+            os.rename(work, self.path)
         self._committed = True
         if old is not None:
             shutil.rmtree(old, ignore_errors=True)
@@ -489,8 +496,8 @@ class RunFolder:
 
     def __exit__(self, exc_type, exc, tb):
         try:
-            if not self._committed and self.work is not None:
-                shutil.rmtree(self.work, ignore_errors=True)
+            if not self._committed and self._work is not None:
+                shutil.rmtree(self._work, ignore_errors=True)
         finally:
             self._unlock()
         return False

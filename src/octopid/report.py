@@ -34,6 +34,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -331,7 +332,7 @@ def _readings() -> list[tuple[str, dict]]:
 
 def sweep_cases() -> list[tuple[str, dict]]:
     """One unknown changed at a time, then the alternative readings of the algorithm."""
-    cases = [(f"timing.ts_s = {v * 1e3:g} ms", {"timing.ts_s": v})
+    cases: list[tuple[str, dict[str, Any]]] = [(f"timing.ts_s = {v * 1e3:g} ms", {"timing.ts_s": v})
              for v in (0.0001, 0.0005, 0.001, 0.002, 0.005, 0.01)]
     cases += [(f"trajectory.frequency_hz = {v}", {"trajectory.frequency_hz": v})
               for v in (0.005, 0.01, 0.02, 0.05, 0.1)]
@@ -443,7 +444,7 @@ def compare(configs: dict[str, tuple[str, dict]], allocation: str,
     return table
 
 
-ENVELOPE = (
+ENVELOPE: tuple[tuple[str, dict[str, Any]], ...] = (
     ("helix radius 1 m", {"trajectory.radius": 1.0, "initial.position_m": [0.0, 1.0, 0.0]}),
     ("helix radius 3 m (paper)", {}),
     ("helix radius 5 m", {"trajectory.radius": 5.0, "initial.position_m": [0.0, 5.0, 0.0]}),
@@ -570,7 +571,7 @@ def reproduce(out_dir, progress: Callable[[str], None] | None = None,
     rows = []
     counts = {k: 0 for k in runs}
     n_measured = sum(c.kind == "measured" for c in CLAIMS)
-    verdicts = {}
+    verdicts: dict[str, dict[str, str]] = {}
     for c in CLAIMS:
         row = [c.text, "by construction" if c.kind == "construction" else "measured",
                _fmt(c.paper, c.unit) if c.paper is not None else "qualitative", _fmt_tol(c),
@@ -598,7 +599,7 @@ def reproduce(out_dir, progress: Callable[[str], None] | None = None,
     rows = [[s["case"], s["status"], f"{s['t_end']:.2f} s",
              ", ".join(s["reproduced"]) or "none"] for s in sw]
     lines += _md_table(["choice", "status", "simulated", "measured claims reproduced"], rows)
-    data = {"claims": vals, "verdicts": verdicts, "reproduced_counts": counts,
+    data: dict[str, Any] = {"claims": vals, "verdicts": verdicts, "reproduced_counts": counts,
             "saturations": sat, "sweep_paper": sw}
     paper_rows = list(sw)  # every flight with the paper's gains: the divergence-time range
     if tuned in runs:
@@ -633,7 +634,7 @@ def reproduce(out_dir, progress: Callable[[str], None] | None = None,
                            env_rows) + [""]
     # 6. the clean ablation: rules on / rules off (rule 5 forced), nothing else changed
     experts = [p for p in ("paper", tuned, tuned_structured) if p in have]
-    configs = {}
+    configs: dict[str, tuple[str, dict]] = {}
     for p in experts:
         configs[f"{p}, rules on"] = (p, {})
         configs[f"{p}, rules off"] = (p, ablation_overrides(p))
@@ -689,7 +690,7 @@ def reproduce(out_dir, progress: Callable[[str], None] | None = None,
         lines += _md_table(["preset", "training flight", "status", "J", "ITAE/(T^2/2)",
                             "3D RMSE", "rotor at limit", "chatter (% of hover speed)"],
                            tr_rows) + [""]
-        cfg = {f"{p} ({space[p]})": (p, {}) for p in tuned_presets}
+        cfg: dict[str, tuple[str, dict]] = {f"{p} ({space[p]})": (p, {}) for p in tuned_presets}
         cmp_rows = []
         data["tuned_compare"] = {}
         for alloc in ("clip", "prioritized"):
@@ -827,7 +828,8 @@ def reproduce_page(path, runs: dict[str, Result], vals: dict, data: dict, tuned:
         cmp = data.get(key)
         if not cmp:
             continue
-        items, rows = [], []
+        items: list[Chart | Table] = []
+        rows = []
         keys = [k.split(" | ") for k in cmp]
         for alloc in dict.fromkeys(k[2] for k in keys):
             series = []

@@ -327,6 +327,8 @@ class AirframeSpec(_Model):
 
     @property
     def airframe(self) -> Airframe:
+        if self._airframe is None:  # set by the validator of every constructed spec
+            raise RuntimeError("AirframeSpec.airframe: the spec was not validated")
         return self._airframe
 
 
@@ -334,8 +336,8 @@ class LimitsSpec(_Model):
     """Table 4 saturations (the rotor-speed limits live in ``airframe``)."""
 
     thrust_N: Pair = [0.0, 156.0]
-    phi_d_rad: Pair = ["-pi/10", "pi/10"]
-    theta_d_rad: Pair = ["-pi/10", "pi/10"]
+    phi_d_rad: Pair = [-math.pi / 10, math.pi / 10]  # what "-pi/10", "pi/10" parse to
+    theta_d_rad: Pair = [-math.pi / 10, math.pi / 10]
     u_phi_Nm: Pair = [-20.0, 20.0]
     u_theta_Nm: Pair = [-20.0, 20.0]
     u_psi_Nm: Pair = [-13.0, 13.0]
@@ -354,10 +356,10 @@ class LimitsSpec(_Model):
         return v
 
 
-class ClassicGains(_Model):
-    """Classic PID (eq. 24, 26, 28); the options are off in paper mode."""
+class _PidGains(_Model):
+    """The fields and options every PID row has; ``type`` names the kind (first field)."""
 
-    type: Literal["classic"]
+    type: str
     kp: NonNeg
     ki: NonNeg
     kd: NonNeg
@@ -371,9 +373,6 @@ class ClassicGains(_Model):
     def _check_pair(cls, v):
         return _pair(v)
 
-    def pack(self) -> np.ndarray:
-        return pack_classic(self.kp, self.ki, self.kd, **self._options())
-
     def _options(self):
         return dict(
             output_limits=tuple(self.output_limits),
@@ -383,7 +382,16 @@ class ClassicGains(_Model):
         )
 
 
-class ExpertGains(ClassicGains):
+class ClassicGains(_PidGains):
+    """Classic PID (eq. 24, 26, 28); the options are off in paper mode."""
+
+    type: Literal["classic"]
+
+    def pack(self) -> np.ndarray:
+        return pack_classic(self.kp, self.ki, self.kd, **self._options())
+
+
+class ExpertGains(_PidGains):
     """Expert PID (Sec. 3.1, Algorithm 1)."""
 
     type: Literal["expert"]
@@ -946,7 +954,7 @@ class Scenario(_Model):
                             "k_rotor_drag": a.k_rotor_drag, "k_z": a.k_z}
         if sensors.shape[0]:
             meta["sensors"] = {"profile": self.sensors.profile}
-        if ground.shape[0]:
+        if g is not None and ground.shape[0]:
             meta["ground"] = {"height_m": g.height_m}
         if maf is not af or set(known) != set(failed):
             meta["model"] = {"mass_kg": maf.mass_kg, "c_T": maf.c_T, "c_Q": maf.c_Q,
@@ -1107,7 +1115,7 @@ def preset_descriptions() -> dict[str, str]:
 
 def _check_shape(raw: dict, source: str) -> None:
     """Refuse nesting deeper than MAX_DEPTH and arrays longer than MAX_LIST (iteratively)."""
-    stack = [(raw, "", 1)]
+    stack: list[tuple[dict | list, str, int]] = [(raw, "", 1)]
     while stack:
         node, where, depth = stack.pop()
         if depth > MAX_DEPTH:
@@ -1222,7 +1230,7 @@ def apply_overrides(raw: dict, overrides) -> dict:
         if not key or not all(_KEY_PART.match(p) for p in parts):
             raise ScenarioError(f"--set {show(key)}: expected a dotted key of letters, digits, "
                                 "'_' and '-', such as gains.x.kp")
-        node = raw
+        node: dict | list = raw
         for i, p in enumerate(parts[:-1]):
             if isinstance(node, list):
                 nxt = node[_list_index(node, p, key, ".".join(parts[:i]))]

@@ -201,7 +201,7 @@ def _fmt(v) -> str:
     return repr(v) if isinstance(v, int) else f"{v:.6g}"
 
 
-def _resolve_arm(label: str, src: str, overrides) -> Arm:
+def _resolve_arm(label: str, src: str | os.PathLike, overrides) -> Arm:
     from ..scenario import load_scenario
 
     sc = load_scenario(src, list(overrides))

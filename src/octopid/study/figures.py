@@ -140,9 +140,9 @@ def versus_parameter(dfs: dict, key: str, metric: str, label: str, discrete: boo
             hi.append(np.nan if w["p"] is None else w["ci"][1])
         ax_m.plot(centres, med, "o-", color=c, label=f"{arm}: median per bin")
         ax_m.fill_between(centres, q1, q3, color=c, alpha=0.2, label=f"{arm}: 25-75 %")
-        rate = np.array(rate)
-        err = np.array([rate - np.array(lo), np.array(hi) - rate])
-        ax_f.errorbar(centres, rate, yerr=err, fmt="o-", color=c, capsize=3,
+        rates = np.array(rate)
+        err = np.array([rates - np.array(lo), np.array(hi) - rates])
+        ax_f.errorbar(centres, rates, yerr=err, fmt="o-", color=c, capsize=3,
                       label=f"{arm} (Wilson 95 %)")
         if ticks is not None and j == 0:
             ax_f.set_xticks(centres, ticks)

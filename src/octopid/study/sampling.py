@@ -31,6 +31,7 @@ import re
 import tomllib
 import warnings
 from dataclasses import dataclass
+from typing import NoReturn
 
 import numpy as np
 
@@ -152,7 +153,7 @@ def parse_dist(key: str, text: str) -> Dist:
         ``<key> = <text>: <what was expected>``.
     """
 
-    def fail(what):
+    def fail(what: str) -> NoReturn:
         raise DistError(f"{key} = {text}: {what}")
 
     m = _CALL.match(text)

@@ -15,6 +15,7 @@
 from __future__ import annotations
 
 import math
+from typing import TypedDict
 
 import numpy as np
 from scipy import stats
@@ -22,7 +23,16 @@ from scipy import stats
 __all__ = ["describe", "wilson", "paired", "win_rate", "BOOTSTRAP", "CONFIDENCE"]
 
 CONFIDENCE = 0.95
-BOOTSTRAP = {"method": "percentile", "n_resamples": 1000, "confidence_level": CONFIDENCE}
+
+
+class _Bootstrap(TypedDict):
+    method: str
+    n_resamples: int
+    confidence_level: float
+
+
+BOOTSTRAP: _Bootstrap = {"method": "percentile", "n_resamples": 1000,
+                         "confidence_level": CONFIDENCE}
 _STATS = ("mean", "median", "q05", "q95")
 
 
