@@ -28,6 +28,7 @@ import os
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 __all__ = ["configure", "warn"]
 
@@ -110,13 +111,14 @@ class _PatchOnImport(importlib.abc.MetaPathFinder):
         spec = importlib.util.find_spec(name)
         if spec is None or spec.loader is None:
             return spec
-        exec_module = spec.loader.exec_module
+        loader: Any = spec.loader  # its exec_module is replaced on this instance
+        exec_module = loader.exec_module
 
         def exec_and_patch(module):
             exec_module(module)
             _patch(module)
 
-        spec.loader.exec_module = exec_and_patch
+        loader.exec_module = exec_and_patch
         return spec
 
 

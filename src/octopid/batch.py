@@ -155,7 +155,7 @@ def _ov_row_bundle(sb, f):
     and an element of an (N,) array its scalar, so the flight's bundle has exactly the
     numba types of a single run's bundle and ``sim._run`` compiles once for both.
     """
-    if not isinstance(sb, types.BaseNamedTuple):
+    if not isinstance(sb, types.NamedTuple | types.NamedUniTuple):  # the BaseNamedTuple kinds
         return None
     names = sb.fields
     args = ", ".join(f"sb.{name}[f]" for name in names)

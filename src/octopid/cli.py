@@ -356,7 +356,7 @@ def _in_child(fn):
     if pid == 0:  # child: never returns into the caller's code
         code = 1
         try:
-            stopping = []
+            stopping: list[int] = []
 
             def stop(signum, frame):
                 if not stopping:  # unwind once (temporary files are removed on the way)

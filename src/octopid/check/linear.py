@@ -41,6 +41,7 @@ from __future__ import annotations
 import math
 import warnings
 from functools import lru_cache
+from typing import Any
 
 import control
 import numpy as np
@@ -412,7 +413,7 @@ def _linear_findings(sc, data, findings, ts):
     for loop in _LOOPS:
         e = setup[loop]
         spec = e["spec"]
-        regs = {}
+        regs: dict[str, dict[str, Any]] = {}
         for reg in controller_regimes(spec):
             res = _run_regime(e, reg, lag, ts)
             regs[reg[0]] = ({"gain": reg[1], "incremental": reg[2], "note": "gain 0: no feedback"}
@@ -512,7 +513,7 @@ def _ts_ranges(entries):
 
 
 def _sweep_findings(sc, data, findings, setup, lag, ts_values, ts_nom):
-    sweep = {}
+    sweep: dict[str, dict[str, list[dict]]] = {}
     for loop in _LOOPS:
         e = setup[loop]
         sweep[loop] = {}
