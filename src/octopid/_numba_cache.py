@@ -30,7 +30,7 @@ import tempfile
 from pathlib import Path
 from typing import Any
 
-__all__ = ["configure", "warn"]
+__all__ = ["configure", "source_hash", "warn"]
 
 _warned: set[str] = set()
 _saving = [True]  # cleared when the cache cannot be written
@@ -129,7 +129,8 @@ def _install_healing() -> None:
         sys.meta_path.insert(0, _PatchOnImport())
 
 
-def _source_hash() -> str:
+def source_hash() -> str:
+    """16 hex digits of a hash of every source file of the package (names and contents)."""
     root = Path(__file__).resolve().parent
     h = hashlib.sha256()
     for p in sorted(root.rglob("*.py")):
@@ -159,7 +160,7 @@ def configure() -> str | None:
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
         "octopid",
     )
-    name = f"numba-{_source_hash()}"
+    name = f"numba-{source_hash()}"
     d = Path(base) / name
     if not _writable(d):
         wanted = d

@@ -311,7 +311,8 @@ class _Config:
                  initial_position_noise_m, initial_attitude_noise_rad, max_position_error_m):
         from pydantic import ValidationError
 
-        from .scenario import Scenario, _format_errors, apply_overrides, load_scenario
+        from .scenario import Scenario, apply_overrides, load_scenario
+        from .scenario import format_errors as _format_errors
 
         overrides = overrides or ()
         overrides = [*base_overrides, *overrides] if isinstance(overrides, list | tuple) \

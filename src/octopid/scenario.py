@@ -63,6 +63,8 @@ __all__ = [
     "preset_path",
     "preset_descriptions",
     "apply_overrides",
+    "format_errors",
+    "read_number",
 ]
 
 
@@ -101,7 +103,7 @@ MAX_FILE_BYTES = 4_000_000
 
 class _BadFloat(str):
     """A TOML float literal that does not survive conversion (overflow to inf, underflow to
-    0); :func:`_number` refuses it with the literal as written."""
+    0); :func:`read_number` refuses it with the literal as written."""
 
 
 def _parse_float(text: str):
@@ -156,15 +158,16 @@ def _as_float(v: Any, allow_inf: bool, tiny_ok: bool = False) -> float:
     return v
 
 
-def _number(v: Any) -> Any:
-    """Accept ints, floats and ``"[-][a*]pi[/b]"`` strings that give 0 or a finite number
-    of magnitude in [1e-12, 1e12]; reject bools, NaN, infinities, other strings, integers
-    too large for a double and TOML literals that overflow or underflow."""
+def read_number(v: Any) -> Any:
+    """A scenario number as a float: accept ints, floats and ``"[-][a*]pi[/b]"`` strings
+    that give 0 or a finite number of magnitude in [1e-12, 1e12]; reject (ValueError) bools,
+    NaN, infinities, other strings, integers too large for a double and TOML literals that
+    overflow or underflow."""
     return _as_float(v, allow_inf=False)
 
 
 def _limit(v: Any) -> Any:
-    """Like :func:`_number`, but ``inf`` / ``-inf`` are accepted (a limit that is off)."""
+    """Like :func:`read_number`, but ``inf`` / ``-inf`` are accepted (a limit that is off)."""
     return _as_float(v, allow_inf=True)
 
 
@@ -176,7 +179,7 @@ def _positive(v: Any) -> Any:
 
 
 def _coord(v: Any) -> Any:
-    v = _number(v)
+    v = read_number(v)
     if isinstance(v, float) and abs(v) > MAX_COORD:
         raise ValueError(f"expected a number of magnitude <= {MAX_COORD:g}")
     return v
@@ -194,10 +197,10 @@ def _not_nan(v: float) -> float:
     return v
 
 
-Num = Annotated[float, BeforeValidator(_number)]
+Num = Annotated[float, BeforeValidator(read_number)]
 Limit = Annotated[float, BeforeValidator(_limit)]
-Finite = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
-NonNeg = Annotated[float, BeforeValidator(_number), Field(ge=0.0, allow_inf_nan=False)]
+Finite = Annotated[float, BeforeValidator(read_number), Field(allow_inf_nan=False)]
+NonNeg = Annotated[float, BeforeValidator(read_number), Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, BeforeValidator(_positive), Field(allow_inf_nan=False)]
 Coord = Annotated[float, BeforeValidator(_coord), Field(allow_inf_nan=False)]
 Vec3 = Annotated[list[Coord], Field(min_length=3, max_length=3)]
@@ -507,7 +510,7 @@ class WaypointsSpec(_Model):
     kind: Literal["waypoints"]
     points_m: Annotated[list[Vec3], Field(min_length=1, max_length=1000)]
     hold_s: NonNeg | list[NonNeg] = 2.0
-    speed_m_s: Annotated[float, BeforeValidator(_number), Field(gt=0.0)] = 1.0
+    speed_m_s: Annotated[float, BeforeValidator(read_number), Field(gt=0.0)] = 1.0
     start_m: Vec3 | None = None
     psi_d_rad: Finite = 0.0
 
@@ -552,7 +555,7 @@ class AllocationSpec(_Model):
 class SafetySpec(_Model):
     """Divergence detection: the run stops when one of these is exceeded."""
 
-    max_tilt_deg: Annotated[float, BeforeValidator(_number), Field(gt=0.0, lt=90.0)] = 80.0
+    max_tilt_deg: Annotated[float, BeforeValidator(read_number), Field(gt=0.0, lt=90.0)] = 80.0
     max_position_error_m: Pos = 50.0
 
 
@@ -578,7 +581,7 @@ class WindSpec(_Model):
     turbulence: Literal["none", "light", "moderate", "severe"] = "none"
     sigma_m_s: Annotated[list[NonNeg], Field(min_length=3, max_length=3)] | None = None
     length_m: Annotated[list[Pos], Field(min_length=3, max_length=3)] | None = None
-    altitude_m: Annotated[float, BeforeValidator(_number), Field(gt=0.0, le=304.8)] = 10.0
+    altitude_m: Annotated[float, BeforeValidator(read_number), Field(gt=0.0, le=304.8)] = 10.0
     airspeed_floor_m_s: Pos = 1.0
     airspeed_m_s: Pos | None = None
     gusts: Annotated[list[GustSpec], Field(max_length=100)] = []
@@ -637,7 +640,7 @@ class FaultSpec(_Model):
     rotor: Annotated[int, Field(ge=1)]
     t_s: NonNeg
     kind: Literal["off", "loss", "stuck"] = "off"
-    effectiveness: Annotated[float, BeforeValidator(_number), Field(ge=0.0, le=1.0)] | None = None
+    effectiveness: Annotated[float, BeforeValidator(read_number), Field(ge=0.0, le=1.0)] | None = None
     detection_delay_s: NonNeg | Literal["never"] = 0.0
 
     @model_validator(mode="after")
@@ -662,7 +665,7 @@ class GroundSpec(_Model):
     enabled: bool = True
     height_m: Finite = 0.0
     max_touchdown_speed_m_s: Pos = 1.5
-    max_touchdown_tilt_deg: Annotated[float, BeforeValidator(_number), Field(gt=0.0, lt=90.0)] = 30.0
+    max_touchdown_tilt_deg: Annotated[float, BeforeValidator(read_number), Field(gt=0.0, lt=90.0)] = 30.0
 
 
 class ModelSpec(_Model):
@@ -702,7 +705,7 @@ class SE3Spec(_Model):
     kOmega: Gain3 = [29.9, 29.9, 59.4]
     ki: NonNeg | Annotated[list[NonNeg], Field(min_length=3, max_length=3)] = 0.0
     integrator_limit_N: Annotated[float, BeforeValidator(_limit), Field(gt=0.0)] = math.inf
-    tilt_max_rad: Annotated[float, BeforeValidator(_number), Field(gt=0.0, lt=math.pi / 2)] | None = None
+    tilt_max_rad: Annotated[float, BeforeValidator(read_number), Field(gt=0.0, lt=math.pi / 2)] | None = None
     omega_feedforward: bool = False
 
 
@@ -719,7 +722,7 @@ class LQRSpec(_Model):
     r_wrench: Annotated[list[Pos], Field(min_length=4, max_length=4)] = [0.01, 0.25, 0.25, 0.25]
     integral: bool = True
     q_integral: NonNeg | Annotated[list[NonNeg], Field(min_length=3, max_length=3)] = 100.0
-    integrator_limit_m_s: Annotated[float, BeforeValidator(_number), Field(gt=0.0)] = 2.0
+    integrator_limit_m_s: Annotated[float, BeforeValidator(read_number), Field(gt=0.0)] = 2.0
     acceleration_feedforward: bool = True
 
 
@@ -1035,7 +1038,9 @@ def _leaves(d: dict, prefix: str) -> list[tuple[str, Any]]:
     return out
 
 
-def _format_errors(err: ValidationError, source: str) -> ScenarioError:
+def format_errors(err: ValidationError, source: str) -> ScenarioError:
+    """The :class:`ScenarioError` of a pydantic validation of a scenario from ``source``:
+    one line per error, each naming the dotted key, the value and what was expected."""
     lines = []
     for e in err.errors():
         loc = [str(p) for p in e["loc"] if not (isinstance(p, str) and p in _TAGS)]
@@ -1404,7 +1409,7 @@ def load_scenario(path_or_preset, overrides=(), *, memory_budget=None) -> Scenar
     try:
         sc = Scenario.model_validate(raw)
     except ValidationError as exc:
-        raise _format_errors(exc, source) from None
+        raise format_errors(exc, source) from None
     except RecursionError:
         raise ScenarioError(f"{source}: nested too deeply; expected a scenario") from None
     try:

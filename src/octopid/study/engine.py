@@ -173,12 +173,12 @@ def _validate_raw(raw: dict, source: str):
     """Validate and compile a scenario dict -> CompiledScenario (ScenarioError on failure)."""
     from pydantic import ValidationError
 
-    from ..scenario import Scenario, ScenarioError, _format_errors
+    from ..scenario import Scenario, ScenarioError, format_errors
 
     try:
         sc = Scenario.model_validate(raw)
     except ValidationError as exc:
-        raise _format_errors(exc, source) from None
+        raise format_errors(exc, source) from None
     try:
         return sc.compile()
     except ValueError as exc:
@@ -278,11 +278,11 @@ def _edges(dist: Dist, values: np.ndarray) -> list:
 def _fingerprint(spec: StudySpec, arms: dict, warmup_s: float) -> str:
     """Hash of everything a flight's numbers depend on, octopid's sources included (a study
     resumed by other code would not be one study)."""
-    from .._numba_cache import _source_hash
+    from .._numba_cache import source_hash
 
     doc = {
         "format": _FORMAT,
-        "code": _source_hash(),
+        "code": source_hash(),
         "arms": {k: a.raw for k, a in arms.items()},
         "vary": [[k, d.kind, list(d.args)] for k, d in spec.vary],
         "runs": int(spec.runs), "seed": int(spec.seed), "sampler": spec.sampler,

@@ -119,7 +119,7 @@ _CALL = re.compile(r"^\s*([A-Za-z_]+)\s*\((.*)\)\s*$", re.S)
 
 def _arg(text: str):
     """One numeric argument: a TOML number or a ``pi`` expression; ints stay ints."""
-    from ..scenario import _number  # the scenario files' own reading of numbers
+    from ..scenario import read_number  # the scenario files' own reading of numbers
 
     t = text.strip()
     if not t:
@@ -138,7 +138,7 @@ def _arg(text: str):
         return v
     if isinstance(v, str):
         try:
-            return float(_number(v))
+            return float(read_number(v))
         except ValueError:
             pass
     raise ValueError(f"{t!r} is not a number")
