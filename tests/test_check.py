@@ -5,6 +5,7 @@ from __future__ import annotations
 import io
 import json
 import math
+from pathlib import Path
 
 import control
 import numpy as np
@@ -316,3 +317,143 @@ def test_motor_lag_reduces_phase_margin():
 def test_bad_ts_values():
     with pytest.raises(ValueError, match="ts_values"):
         run_check(octopid.load_scenario("paper"), ts_values=(0.0,))
+
+
+# ------------------------------------------------------------------- model and plant
+
+GOLDEN = Path(__file__).parent / "data" / "check_paper-tuned.txt"
+
+
+def _rendered(report, width=150) -> str:
+    buf = io.StringIO()
+    render(report, Console(file=buf, width=width, color_system=None))
+    return buf.getvalue()
+
+
+@pytest.fixture(scope="module")
+def payload() -> CheckReport:
+    """paper-tuned-payload: the plant 9.2 kg, the controller's and mixer's model 8.0 kg."""
+    return run_check(octopid.load_scenario("paper-tuned-payload"), ts_values=(0.001,))
+
+
+def test_a_scenario_without_model_prints_what_it_printed():
+    """paper-tuned has no [model]: the table is, character for character, the one main
+    printed before the check knew of the model (tests/data/check_paper-tuned.txt, written
+    by main's code at 150 columns)."""
+    rep = run_check(octopid.load_scenario("paper-tuned"))
+    assert "plant" not in rep.data
+    assert not any("(plant)" in f.topic for f in rep.findings)
+    assert _rendered(rep) == GOLDEN.read_text()
+
+
+def test_a_model_equal_to_the_plant_is_no_difference():
+    """[model] values equal to [airframe]'s (a payload the controller knows of) are no
+    mismatch: nothing of the plant is reported."""
+    sc = octopid.load_scenario("paper-tuned-payload", ["model.mass_kg=9.2"])
+    rep = run_check(sc, ts_values=(0.001,))
+    assert "plant" not in rep.data
+    assert not any("(plant)" in f.topic for f in rep.findings)
+    assert rep.data["thrust"]["mass_kg"] == 9.2
+
+
+def test_payload_hover_thrust_share_of_model_and_plant(payload):
+    """The check analyses the model (8 kg) and reports the plant (9.2 kg) beside it: hover
+    thrust share m g / T_max, hover speed sqrt(m g / (n c_T)), headroom T_max - m g."""
+    t_max = 8 * CT * WMAX**2
+    for d, m in ((payload.data["thrust"], 8.0), (payload.data["plant"]["thrust"], 9.2)):
+        assert d["mass_kg"] == m
+        assert d["hover_thrust_pct_max"] == pytest.approx(100 * m * G / t_max, rel=1e-9)
+        assert d["hover_speed_rpm"] == pytest.approx(math.sqrt(m * G / (8 * CT)) / RPM, rel=1e-9)
+        assert d["headroom_N"] == pytest.approx(t_max - m * G, rel=1e-6)
+    assert payload.data["plant"]["differs"] == {"mass_kg": {"model": 8.0, "plant": 9.2}}
+    topics = [f.topic for f in payload.findings]
+    # each plant finding right after the model's of the same topic
+    for t in ("thrust/weight", "F_Tmax (eq. 25)", "moment roll", "moment yaw", "tilt (eq. 23)",
+              "linear z base", "linear z rule5", "linear z regimes"):
+        assert topics[topics.index(t) + 1] == f"{t} (plant)", t
+    model, plant = _finding(payload, "thrust/weight"), _finding(payload, "thrust/weight (plant)")
+    assert "T/W 1.27" in model.message and "3277 RPM" in model.message
+    assert "T/W 1.11" in plant.message and "3514 RPM" in plant.message
+    assert "plant 9.2 kg, weight 90.3 N (model 8 kg, 78.5 N)" in plant.message
+    # the plant's tilt: acos(m_p g / T_max)
+    hold = math.degrees(math.acos(9.2 * G / t_max))
+    assert payload.data["plant"]["tilt"]["hold_tilt_deg"] == pytest.approx(hold, rel=1e-9)
+    assert payload.data["tilt"]["hold_tilt_deg"] == pytest.approx(
+        math.degrees(math.acos(8.0 * G / t_max)), rel=1e-9)
+
+
+def test_payload_altitude_loop_on_the_plant(payload):
+    """Eq. 23 scales u_z by the model's 8 kg and the plant's 9.2 kg divides it: the plant's
+    altitude loop is the model's with the plant 1/s^2 scaled by 8/9.2; attitude and
+    navigation loops are the same (same inertia and rotors) and not repeated."""
+    sc = octopid.load_scenario("paper-tuned-payload")
+    g = sc.gains.z
+    ts = sc.timing.ts_s
+    lin, plin = payload.data["linear"], payload.data["plant"]["linear"]
+    assert set(plin) == {"z"}
+    for data, b in ((lin, 1.0), (plin, 8.0 / 9.2)):
+        want = analyse_loop(pid_controller(g.kp, g.ki, g.kd, ts), double_integrator(b, ts))
+        got = data["z"]["regimes"]["base"]
+        np.testing.assert_allclose(got["poles"], want["poles"], rtol=1e-12, atol=1e-12)
+        assert got["pm_deg"] == pytest.approx(want["pm_deg"], rel=1e-9)
+    assert plin["z"]["regimes"]["base"]["pm_deg"] != lin["z"]["regimes"]["base"]["pm_deg"]
+    assert "0.8696/s^2" in _finding(payload, "linear z base (plant)").message
+
+
+def test_payload_table_and_json_show_both(payload):
+    out = _rendered(payload, width=200)
+    assert "m 8 kg (plant 9.2 kg)" in out.splitlines()[0]
+    assert "the plant differs: mass_kg 9.2 (model 8)" in out
+    assert "thrust/weight (plant)" in out and "linear z base (plant)" in out
+    back = json.loads(json.dumps(payload.to_dict(), allow_nan=False))
+    assert back["data"]["plant"]["thrust"]["mass_kg"] == 9.2
+    assert back["data"]["thrust"]["mass_kg"] == 8.0
+    assert "tilt (eq. 23) (plant)" in [f["topic"] for f in back["findings"]]
+    # the verdict counts the plant's findings
+    assert "thrust/weight (plant)" in payload.verdict.numbers["warnings"]
+
+
+def test_rotor_constants_and_inertia_mismatch():
+    """The model believes c_T 1.2e-4 and J = diag(1, 1, 2); the plant has 8.33e-5 and
+    diag(0.83, 0.83, 1.65): on the plant a commanded roll moment gives c_T/c_T_model of
+    it through J_plant, so the roll loop's plant is (c_T / c_T_model) / (0.83 s^2)."""
+    ct_m = 1.2e-4
+    sc = octopid.load_scenario("paper-tuned", ["model.c_T=1.2e-4",
+                                               "model.inertia_kg_m2=[1.0, 1.0, 2.0]"])
+    rep = run_check(sc, ts_values=(0.001,))
+    ts = sc.timing.ts_s
+    g = sc.gains.phi
+    assert set(rep.data["plant"]["differs"]) == {"c_T", "inertia_kg_m2"}
+    for data, b in ((rep.data["linear"], 1.0 / 1.0),
+                    (rep.data["plant"]["linear"], (CT / ct_m) / 0.83)):
+        want = analyse_loop(pid_controller(g.kp, g.ki, g.kd, ts), double_integrator(b, ts))
+        np.testing.assert_allclose(data["phi"]["regimes"]["base"]["poles"], want["poles"],
+                                   rtol=1e-9, atol=1e-12)
+    # thrust: the model believes 8 c_T_model w_max^2, the plant has 8 c_T w_max^2, and it
+    # makes c_T / c_T_model of every commanded newton
+    assert rep.data["thrust"]["rotor_thrust_N"] == pytest.approx(8 * ct_m * WMAX**2, rel=1e-9)
+    pt = rep.data["plant"]["thrust"]
+    assert pt["rotor_thrust_N"] == pytest.approx(8 * CT * WMAX**2, rel=1e-9)
+    assert pt["thrust_gain"] == pytest.approx(CT / ct_m, rel=1e-9)
+    assert pt["commanded_hover_thrust_N"] == pytest.approx(M * G * ct_m / CT, rel=1e-9)
+    assert pt["hover_speed_rpm"] == pytest.approx(math.sqrt(M * G / (8 * CT)) / RPM, rel=1e-9)
+
+
+def test_unknown_failed_rotor_is_trimmed_through_the_model_mixer():
+    """Rotor 1 of the octo-x is off and the mixer does not know: the trimmed hover wrench
+    the loops command, allocated for eight rotors, makes exactly hover on the seven."""
+    from octopid.allocation import mixer_matrix
+    from octopid.check.vehicle import plant_vehicle
+
+    sc = octopid.load_scenario("octo-x-rotor-out", ["airframe.failed_rotors=[1]",
+                                                    "model.failed_rotors=[]"])
+    v = plant_vehicle(sc)
+    assert not np.allclose(v.effective, np.eye(4))
+    U = mixer_matrix(sc.model_airframe.effectiveness) @ v.trim_wrench
+    np.testing.assert_allclose(v.produced(np.sqrt(U)), [M * G, 0, 0, 0], atol=1e-9)
+    rep = run_check(sc, ts_values=(0.001,))
+    assert rep.data["plant"]["differs"] == {"failed_rotors": {"model": [], "plant": [1]}}
+    w = math.sqrt(U.max()) / RPM
+    assert rep.data["plant"]["thrust"]["hover_speed_rpm"] == pytest.approx(w, rel=1e-9)
+    assert rep.data["thrust"]["hover_speed_rpm"] == pytest.approx(
+        math.sqrt(M * G / (8 * CT)) / RPM, rel=1e-9)

@@ -334,6 +334,11 @@ class AirframeSpec(_Model):
             raise RuntimeError("AirframeSpec.airframe: the spec was not validated")
         return self._airframe
 
+    @property
+    def failed_indices(self) -> tuple[int, ...]:
+        """``failed_rotors`` as 0-based indices (the rotors of the plant that produce nothing)."""
+        return self._alloc_failed
+
 
 class LimitsSpec(_Model):
     """Table 4 saturations (the rotor-speed limits live in ``airframe``)."""

@@ -20,10 +20,19 @@ means for flight:
 5. **ts dependence**: item 4 for every sample time of ``ts_values``.
 6. An overall **verdict**.
 
+Items 1-5 are the **model**'s: the vehicle the controller and the mixer were designed on
+(``[model]`` over ``[airframe]``).  Where the true vehicle (``[airframe]``) differs, items
+1-4 are also given for the **plant** flown by that controller and mixer, wherever its
+figures differ from the model's: each such finding (topic ``... (plant)``) follows the
+model's finding of the same topic, its numbers are in ``data["plant"]`` (with
+``data["plant"]["differs"]``), and the verdict counts it.  A scenario whose model is its
+plant gives exactly the report it gave before the model existed.
+
 The package is split by concern: :mod:`~octopid.check.feasibility` (items 1-3, the linear
 programs), :mod:`~octopid.check.linear` (items 4-5; its docstring gives the linear models,
-the controllers and how the margins are computed) and :mod:`~octopid.check.table`
-(:class:`Finding`, :class:`CheckReport`, :func:`render`).
+the controllers and how the margins are computed), :mod:`~octopid.check.vehicle` (the
+model and the plant, and what the model's design does on the plant) and
+:mod:`~octopid.check.table` (:class:`Finding`, :class:`CheckReport`, :func:`render`).
 """
 
 from __future__ import annotations
@@ -41,14 +50,17 @@ from .feasibility import (
 from .linear import (
     NEAR_EQUILIBRIUM,
     _controller_findings,
+    _differing_loops,
     _linear_findings,
+    _loop_setup,
     _sweep_findings,
     analyse_loop,
     controller_regimes,
     double_integrator,
     pid_controller,
 )
-from .table import SEVERITIES, CheckReport, Finding, render
+from .table import SEVERITIES, CheckReport, Finding, _clean, render
+from .vehicle import model_differences, model_vehicle, plant_vehicle
 
 __all__ = [
     "SEVERITIES",
@@ -92,15 +104,21 @@ def run_check(scenario, ts_values=DEFAULT_TS_VALUES) -> CheckReport:
     findings: list[Finding] = []
     data: dict = {"scenario": scenario.name, "ts_s": ts, "ts_values": list(ts_values),
                   "allocation": scenario.allocation.mode}
-    t_avail, bounds, umax = _thrust_findings(scenario, data, findings)
-    _moment_findings(scenario, data, findings, bounds, umax)
-    _tilt_findings(scenario, data, findings, t_avail)
+    model = model_vehicle(scenario)
+    t_avail, bounds, umax = _thrust_findings(scenario, model, data, findings)
+    _moment_findings(scenario, model, data, findings, bounds, umax)
+    _tilt_findings(scenario, model, data, findings, t_avail)
+    setup = None
     if scenario.controller.kind != "cascade":  # items 4-5 are the cascade's loops
         _controller_findings(scenario, data, findings)
         lag = scenario.airframe.airframe.motor_time_constant_s
     else:
-        setup, lag = _linear_findings(scenario, data, findings, ts)
+        setup, lag = _loop_setup(scenario, model)
+        _linear_findings(setup, lag, data, findings, ts)
         _sweep_findings(scenario, data, findings, setup, lag, ts_values, ts)
+    differs = model_differences(scenario)
+    if differs:
+        findings = _with_plant(scenario, data, findings, differs, setup, ts)
     data["linear_model"] = {
         "psi_rad": 0.0, "motor_time_constant_s": lag,
         "navigation": "exact ZOH of moment -> (angle, position) with the attitude loop "
@@ -123,3 +141,51 @@ def run_check(scenario, ts_values=DEFAULT_TS_VALUES) -> CheckReport:
     findings.append(Finding(sev, "verdict", msg, {
         "blocking": [f.topic for f in blocking], "warnings": [f.topic for f in warns]}))
     return CheckReport(scenario_name=scenario.name, findings=findings, data=data)
+
+
+def _with_plant(scenario, data, findings, differs, model_setup, ts) -> list[Finding]:
+    """Items 1-4 for the plant flown by the model's controller and mixer, where its numbers
+    differ from the model's: each plant finding (topic ``... (plant)``) follows the model's
+    finding of the same topic, the numbers go to ``data["plant"]``."""
+    plant = plant_vehicle(scenario)
+    pdata: dict = {"differs": differs,
+                   "note": "the top-level figures are the model's (what the controller and the "
+                           "mixer were designed on); these are the plant's, flown by them",
+                   "effective_wrench_gain": plant.effective}
+    groups: list[tuple[str, list[Finding]]] = []  # (data key, findings), kept where they differ
+    scratch: dict = {}
+    f_thrust: list[Finding] = []
+    t_avail, bounds, umax = _thrust_findings(scenario, plant, scratch, f_thrust)
+    groups.append(("thrust", f_thrust))
+    if plant.trim_wrench is not None:
+        f_mom: list[Finding] = []
+        _moment_findings(scenario, plant, scratch, f_mom, bounds, umax)
+        groups.append(("moments", f_mom))
+        f_tilt: list[Finding] = []
+        _tilt_findings(scenario, plant, scratch, f_tilt, t_avail)
+        groups.append(("tilt", f_tilt))
+    extra: list[Finding] = []
+    for key, fs in groups:
+        if plant.trim_wrench is None or _clean(scratch[key]) != _clean(data[key]):
+            pdata[key] = scratch[key]
+            extra += fs
+    if model_setup is None:
+        pdata["linear_note"] = (f"the {scenario.controller.kind} controller's closed loop is "
+                                "analysed on the model only")
+    elif plant.trim_wrench is not None:
+        setup, lag = _loop_setup(scenario, plant)
+        loops = _differing_loops(setup, model_setup)
+        if loops:
+            _linear_findings(setup, lag, pdata, extra, ts, loops=loops, tag=" (plant)")
+    data["plant"] = pdata
+    # each plant finding right after the model's finding of the same topic
+    after: dict[str, list[Finding]] = {}
+    for f in extra:
+        after.setdefault(f.topic.removesuffix(" (plant)"), []).append(f)
+    out: list[Finding] = []
+    for f in findings:
+        out.append(f)
+        out += after.pop(f.topic, [])
+    for fs in after.values():  # a plant topic the model has not (e.g. F_Tmin for one only)
+        out += fs
+    return out

@@ -355,19 +355,26 @@ def _analyse_nav(pid, regime, att_pid, att_regime, b_att, g, lag_s, ts):
     return analyse_loop(pid_controller(kp, ki, kd, ts, gain, inc), nav_plant)
 
 
-def _loop_setup(sc):
-    """For each loop: gains spec, plant description, and the analysis function."""
-    af = sc.airframe.airframe
-    Jinv = np.asarray(af.inertia_inv, dtype=float)
+def _loop_setup(sc, v):
+    """For each loop of vehicle ``v`` (:mod:`~octopid.check.vehicle`) flown by the model's
+    cascade: gains spec, linear plant (input gain ``b``) and its description."""
+    af = v.airframe
+    E = v.effective  # the identity for the model: its own mixer
+    # angular acceleration per commanded moment: J^-1 E_tau (J^-1 for the model)
+    Jinv = np.asarray(af.inertia_inv, dtype=float) @ E[1:, 1:]
     J = [1.0 / Jinv[i, i] for i in range(3)]
     lag = af.motor_time_constant_s
     g = af.gravity_m_s2
+    # u_z -> z'': eq. 23 scales u_z by the model's mass, the vehicle's mass divides (1: model)
+    bz = float(E[0, 0]) * v.mixer_airframe.mass_kg / af.mass_kg
+    zdesc = ("1/s^2 (u_z is an acceleration)" if bz == 1.0 else
+             f"{bz:.4g}/s^2 (u_z is an acceleration of the model: E_00 m_model/m_{v.label})")
     G = sc.gains
     setup = {}
     for loop, b, desc in (("phi", 1.0 / J[0], f"1/({J[0]:.3g} s^2)"),
                           ("theta", 1.0 / J[1], f"1/({J[1]:.3g} s^2)"),
                           ("psi", 1.0 / J[2], f"1/({J[2]:.3g} s^2)"),
-                          ("z", 1.0, "1/s^2 (u_z is an acceleration)")):
+                          ("z", bz, zdesc)):
         setup[loop] = {"spec": getattr(G, loop), "kind": "single", "b": b, "plant": desc}
     for loop, att, j in (("x", "theta", J[1]), ("y", "phi", J[0])):
         aspec = getattr(G, att)
@@ -407,10 +414,11 @@ def _describe_pole(res):
     return f"max |z| {res['max_abs_pole']:.5f} (errors grow e-fold every {1.0 / r:.3g} s)"
 
 
-def _linear_findings(sc, data, findings, ts):
-    setup, lag = _loop_setup(sc)
+def _linear_findings(setup, lag, data, findings, ts, loops=_LOOPS, tag=""):
+    """Item 4: the loops ``loops`` of ``setup`` (:func:`_loop_setup`) at ``ts``; numbers go to
+    ``data["linear"]``, ``tag`` ends every topic (`` (plant)``)."""
     lin = {}
-    for loop in _LOOPS:
+    for loop in loops:
         e = setup[loop]
         spec = e["spec"]
         regs: dict[str, dict[str, Any]] = {}
@@ -469,7 +477,7 @@ def _linear_findings(sc, data, findings, ts):
                 num.update(routh_lhs=lhs, routh_ki=ki)
                 msg = (f"{head}: UNSTABLE{inner_note}, {_describe_pole(res)}, {marg}: near "
                        f"equilibrium this loop diverges{hint}")
-            findings.append(Finding(sev, f"linear {loop} {rname}", msg, num))
+            findings.append(Finding(sev, f"linear {loop} {rname}{tag}", msg, num))
         # the other regimes: one summary line
         others = {r: v for r, v in regs.items() if r not in NEAR_EQUILIBRIUM and "stable" in v}
         if others:
@@ -482,17 +490,24 @@ def _linear_findings(sc, data, findings, ts):
                        f"as linear controllers (worst {worst}: {_describe_pole(others[worst])}); "
                        "while one acts the error grows -- a switched controller can be unstable "
                        "even if each regime is stable, and vice versa")
-                findings.append(Finding("warning", f"linear {loop} regimes", msg, num))
+                findings.append(Finding("warning", f"linear {loop} regimes{tag}", msg, num))
             else:
                 msg = (f"{loop} ({label}) at ts {_fmt_ts(ts)}: all {len(others)} other Expert "
                        "regimes are stable as linear controllers (switching between them can "
                        "still destabilise)")
-                findings.append(Finding("ok", f"linear {loop} regimes", msg, num))
+                findings.append(Finding("ok", f"linear {loop} regimes{tag}", msg, num))
     data["linear"] = lin
-    data["nav_attitude_regime"] = {
-        loop: {r: f"{setup[loop]['att']}:{a}" for r, a in lin[loop]["attitude_regime"].items()}
-        for loop in ("x", "y")}
-    return setup, lag
+    nav = {loop: {r: f"{setup[loop]['att']}:{a}" for r, a in lin[loop]["attitude_regime"].items()}
+           for loop in ("x", "y") if loop in lin}
+    if nav:
+        data["nav_attitude_regime"] = nav
+
+
+def _differing_loops(setup, other) -> tuple[str, ...]:
+    """The loops whose linear plant in ``setup`` is not the one in ``other``."""
+    keys = ("b", "b_att", "g")
+    return tuple(loop for loop in _LOOPS
+                 if any(setup[loop].get(k) != other[loop].get(k) for k in keys))
 
 
 def _ts_ranges(entries):

@@ -101,6 +101,24 @@ class CheckReport:
 _STYLE = {"ok": "green", "warning": "yellow", "blocking": "bold red"}
 
 
+def _fmt_value(v) -> str:
+    if isinstance(v, list) and v and isinstance(v[0], list):  # an inertia matrix
+        diag = [v[i][i] for i in range(3)]
+        off = any(v[i][j] for i in range(3) for j in range(3) if i != j)
+        return f"diag({', '.join(f'{x:g}' for x in diag)}){' + products' if off else ''}"
+    if isinstance(v, list):
+        return "[" + ", ".join(str(x) for x in v) + "]"
+    return f"{v:g}"
+
+
+def plant_line(differs: dict) -> str:
+    """One line saying how the plant differs from the model the check analyses."""
+    parts = [f"{k} {_fmt_value(p['plant'])} (model {_fmt_value(p['model'])})"
+             for k, p in differs.items()]
+    return ("the controller and the mixer are designed on the model (the rows without a tag); "
+            f"the plant differs: {', '.join(parts)}; rows '(plant)': that design flying the plant")
+
+
 def render(report: CheckReport, console=None) -> None:
     """Print a short header and a rich table (severity, topic, finding) of ``report``.
 
@@ -121,11 +139,16 @@ def render(report: CheckReport, console=None) -> None:
     # Text objects: the scenario name and the messages are printed verbatim, never as markup
     head = Text()
     head.append(f"octopid check {report.scenario_name}", style="bold")
-    head.append(f": ts {_fmt_ts(d['ts_s'])}, {d['thrust']['n_rotors']} rotors, "
-                f"m {d['thrust']['mass_kg']:g} kg; ")
+    plant = d.get("plant")
+    mass = f"m {d['thrust']['mass_kg']:g} kg"
+    if plant is not None and "mass_kg" in plant["differs"]:
+        mass += f" (plant {plant['differs']['mass_kg']['plant']:g} kg)"
+    head.append(f": ts {_fmt_ts(d['ts_s'])}, {d['thrust']['n_rotors']} rotors, {mass}; ")
     head.append(v.severity.upper(), style=_STYLE[v.severity])
     head.append(f" ({nb} blocking, {nw} warnings)")
     con.print(head)
+    if plant is not None:
+        con.print(Text(plant_line(plant["differs"])))
     table = Table(show_lines=False)
     table.add_column("severity", no_wrap=True)
     table.add_column("topic", style="bold", overflow="fold")
