@@ -19,6 +19,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from .validate import real
+
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
 
 __all__ = [
@@ -212,14 +214,8 @@ def effectiveness_rank(C) -> int:
 # --------------------------------------------------------------------------------------------
 
 
-def _finite_positive(fieldname, value):
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"airframe.{fieldname}: got {value!r}; expected a finite number > 0") from None
-    if not math.isfinite(v) or v <= 0.0:
-        raise ValueError(f"airframe.{fieldname}: got {value!r}; expected a finite number > 0")
-    return v
+def _finite_positive(fieldname, value) -> float:
+    return real(f"airframe.{fieldname}", value, lo=0.0, lo_open=True)
 
 
 @dataclass(frozen=True, eq=False)
@@ -273,29 +269,15 @@ class Airframe:
         set_(self, "c_Q", _finite_positive("c_Q", self.c_Q))
         set_(self, "arm_length_m", _finite_positive("arm_length_m", self.arm_length_m))
         set_(self, "speed_max_rad_s", _finite_positive("speed_max_rad_s", self.speed_max_rad_s))
-        try:
-            smin = float(self.speed_min_rad_s)
-        except (TypeError, ValueError):
-            smin = math.nan
-        if not math.isfinite(smin) or smin < 0.0:
-            raise ValueError(
-                f"airframe.speed_min_rad_s: got {self.speed_min_rad_s!r}; expected a finite number >= 0"
-            )
+        smin = real("airframe.speed_min_rad_s", self.speed_min_rad_s, lo=0.0)
         if smin >= self.speed_max_rad_s:
             raise ValueError(
                 f"airframe.speed_min_rad_s: got {smin!r}; expected less than "
                 f"speed_max_rad_s = {self.speed_max_rad_s!r}"
             )
         set_(self, "speed_min_rad_s", smin)
-        try:
-            tau = float(self.motor_time_constant_s)
-        except (TypeError, ValueError):
-            tau = math.nan
-        if not math.isfinite(tau) or tau < 0.0:
-            raise ValueError(
-                f"airframe.motor_time_constant_s: got {self.motor_time_constant_s!r}; "
-                "expected a finite number >= 0 (0 = no motor lag)"
-            )
+        tau = real("airframe.motor_time_constant_s", self.motor_time_constant_s, lo=0.0,
+                   expected="a finite number >= 0 (0 = no motor lag)")
         set_(self, "motor_time_constant_s", tau)
 
         J = np.array(self.inertia_kg_m2, dtype=float)

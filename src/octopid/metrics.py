@@ -28,7 +28,9 @@ from typing import Any
 
 import numpy as np
 
+from .output import json_ready
 from .result import AXES, SAT_BITS, Result
+from .validate import real
 
 __all__ = [
     "ANGLE_AXES",
@@ -74,23 +76,6 @@ def _f(value) -> float | None:
     return value if math.isfinite(value) else None
 
 
-def _jsonable(obj):
-    """Recursively convert numpy scalars/arrays to plain Python; non-finite floats -> None."""
-    if isinstance(obj, Mapping):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return [_jsonable(v) for v in obj.tolist()]
-    if isinstance(obj, (bool, np.bool_)):
-        return bool(obj)
-    if isinstance(obj, (int, np.integer)):
-        return int(obj)
-    if isinstance(obj, (float, np.floating)):
-        return _f(obj)
-    return obj
-
-
 def _resolve_bands(settle_band) -> dict[str, float]:
     bands = dict(DEFAULT_SETTLE_BAND)
     if settle_band is None:
@@ -106,12 +91,7 @@ def _resolve_bands(settle_band) -> dict[str, float]:
     else:
         items = ((a, settle_band) for a in AXES)
     for axis, band in items:
-        band = float(band)
-        if not (math.isfinite(band) and band > 0.0):
-            raise ValueError(
-                f"compute_metrics: settle_band[{axis!r}] = {band!r}; expected a finite value > 0"
-            )
-        bands[axis] = band
+        bands[axis] = real(f"compute_metrics: settle_band[{axis!r}]", band, lo=0.0, lo_open=True)
     return bands
 
 
@@ -388,7 +368,7 @@ def compute_metrics(result: Result, *, t_skip: float = 0.0, settle_band=None) ->
         out["control_effort"] = float(np.trapezoid(integrand[ok], t[ok])) if ok.any() else None
     out["hover_speed_rad_s"] = w_hover
 
-    out = _jsonable(out)
+    out = json_ready(out)
     out["units"] = metric_units(out)
     return out
 

@@ -24,25 +24,30 @@ import os
 import re
 import shutil
 import tempfile
+import threading
 import tomllib
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 
-from .dynamics import STATE_NAMES
 from .result import AXES, REF_NAMES, U_NAMES, Result
 from .validate import count
 
-__all__ = ["atomic_write", "write_json", "write_toml", "write_timeseries_csv", "timeseries_columns",
-           "OutputError", "RunFolder", "folder_name", "scenario_identity", "SCENARIO_HEADER",
-           "check_file_target"]
+__all__ = ["atomic_write", "json_ready", "write_json", "write_toml", "write_timeseries_csv",
+           "timeseries_columns", "OutputError", "RunFolder", "folder_name", "scenario_identity",
+           "SCENARIO_HEADER", "check_file_target"]
 
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 
 
+_UMASK_LOCK = threading.Lock()  # reading the umask sets it for a moment: one thread at a time
+
+
 def _umask() -> int:
-    mask = os.umask(0o022)
-    os.umask(mask)
+    with _UMASK_LOCK:
+        mask = os.umask(0o022)
+        os.umask(mask)
     return mask
 
 
@@ -63,27 +68,32 @@ def atomic_write(path, mode="w"):
         raise
 
 
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {str(k): _jsonable(v) for k, v in obj.items()}
+def json_ready(obj):
+    """A JSON-ready copy of ``obj``: mappings (keys as strings), lists and tuples (as lists)
+    and arrays recursively; numpy scalars as Python ones; NaN and infinities as ``None``
+    (JSON null); a complex number as ``[re, im]``.  Anything else is returned as it is."""
+    if isinstance(obj, Mapping):
+        return {str(k): json_ready(v) for k, v in obj.items()}
     if isinstance(obj, list | tuple):
-        return [_jsonable(v) for v in obj]
+        return [json_ready(v) for v in obj]
     if isinstance(obj, np.ndarray):
-        return _jsonable(obj.tolist())
+        return json_ready(obj.tolist())
     if isinstance(obj, bool | np.bool_):
         return bool(obj)
-    if isinstance(obj, np.integer):
+    if isinstance(obj, int | np.integer):
         return int(obj)
     if isinstance(obj, float | np.floating):
         v = float(obj)
         return v if math.isfinite(v) else None
+    if isinstance(obj, complex | np.complexfloating):
+        return [json_ready(obj.real), json_ready(obj.imag)]
     return obj
 
 
 def write_json(path, obj) -> Path:
     """Write ``obj`` as indented JSON (NaN/inf become null), atomically."""
     with atomic_write(path) as fh:
-        json.dump(_jsonable(obj), fh, indent=2, allow_nan=False)
+        json.dump(json_ready(obj), fh, indent=2, allow_nan=False)
         fh.write("\n")
     return Path(path)
 
@@ -101,6 +111,8 @@ def write_toml(path, obj: dict, header: str = "") -> Path:
 
 def timeseries_columns(n_rotors: int) -> list[str]:
     """Column names of :func:`write_timeseries_csv` (units in the names)."""
+    from .dynamics import STATE_NAMES  # here: the file helpers above need no numba
+
     units = {"x": "m", "y": "m", "z": "m", "vx": "m_s", "vy": "m_s", "vz": "m_s",
              "phi": "rad", "theta": "rad", "psi": "rad", "p": "rad_s", "q": "rad_s",
              "r": "rad_s"}

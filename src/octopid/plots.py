@@ -12,15 +12,13 @@ The attitude and thrust figures have a second panel with the first 2 s (the pape
 are at 0.2 s and 0.6 s); the 3-D figures have equal data-per-unit scaling on the three
 axes and draw the reference last, on top of the flown path.
 
-Every file is written atomically: to a hidden temporary name in the output directory,
-then moved onto the final name with :func:`os.replace`.
+Every file is written atomically (:func:`octopid.output.atomic_write`: a hidden temporary
+name in the output directory, then moved onto the final name).
 """
 
 from __future__ import annotations
 
 import math
-import os
-import secrets
 import textwrap
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -39,7 +37,9 @@ from matplotlib.lines import Line2D
 from matplotlib.patches import Patch
 from matplotlib.ticker import MaxNLocator
 
+from .output import atomic_write
 from .result import AXES, Result
+from .validate import real
 
 __all__ = [
     "COMPARISON_NAMES",
@@ -690,27 +690,12 @@ def _builders(result: Result):
 # --------------------------------------------------------------------------------------
 # saving
 # --------------------------------------------------------------------------------------
-def _open_temp(out_dir: Path, stem: str, fmt: str) -> tuple[int, Path]:
-    """Create a hidden temporary file next to the target (mode 0o666 minus the umask)."""
-    while True:
-        tmp = out_dir / f".{stem}.{fmt}.{os.getpid()}.{secrets.token_hex(4)}.tmp"
-        try:
-            return os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666), tmp
-        except FileExistsError:  # pragma: no cover - 32 random bits collided
-            continue
-
-
 def _write_atomic(out_dir: Path, stem: str, fmt: str, write: Callable) -> Path:
-    """``write(fileobj)`` into a temporary file, then ``os.replace`` it onto the target."""
+    """``write(fileobj)`` into a temporary file, then ``os.replace`` it onto the target
+    (:func:`octopid.output.atomic_write`)."""
     final = out_dir / f"{stem}.{fmt}"
-    fd, tmp = _open_temp(out_dir, stem, fmt)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            write(fh)
-        os.replace(tmp, final)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    with atomic_write(final, "wb") as fh:
+        write(fh)
     return final
 
 
@@ -776,13 +761,7 @@ class _Writer:
 
 
 def _check_dpi(dpi) -> float:
-    try:
-        value = float(dpi)
-    except (TypeError, ValueError):
-        value = float("nan")
-    if not (math.isfinite(value) and value > 0):
-        raise ValueError(f"dpi = {dpi!r}; expected a finite number > 0")
-    return value
+    return real("dpi", dpi, lo=0.0, lo_open=True)
 
 
 def _prepare_dir(out_dir) -> Path:

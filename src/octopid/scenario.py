@@ -48,7 +48,7 @@ from .trajectory import (
 )
 from .validate import MAX_MAGNITUDE, show
 from .world.aero import pack_aero
-from .world.faults import RotorFault, allocators_for_faults, pack_faults
+from .world.faults import RotorFault, allocators_for_faults, pack_faults, rotor_index
 from .world.ground import pack_ground
 from .world.rng import NSTREAMS, STREAM_SENSORS, STREAM_WIND, seed_state
 from .world.sensors import new_sensor_state, pack_sensors, sensor_profile, sensors_enabled
@@ -230,6 +230,15 @@ def _unique_rotors(v: list[int]) -> list[int]:
     return v
 
 
+def _rotor_indices(rotors: list[int], n: int, key: str) -> tuple[int, ...]:
+    """0-based indices of the 1-based rotor numbers ``rotors`` (``world.faults.rotor_index``),
+    or the scenario's one-line error naming ``key`` and the list."""
+    try:
+        return tuple(rotor_index(k, n) for k in rotors)
+    except ValueError:
+        raise ValueError(f"{key} = {rotors}: expected 1-based indices 1..{n}") from None
+
+
 #: 1-based rotor indices, each at most once
 RotorIndices = Annotated[list[Annotated[int, Field(ge=1, le=64)]], Field(max_length=64),
                          AfterValidator(_unique_rotors)]
@@ -297,11 +306,8 @@ class AirframeSpec(_Model):
             self._airframe = self._make_airframe(pos, spins)
         except ValueError as exc:
             raise ValueError(str(exc).removeprefix("airframe.")) from None
-        n = self._airframe.n_rotors
-        bad = [k for k in self.failed_rotors if k > n]
-        if bad:
-            raise ValueError(f"failed_rotors = {self.failed_rotors}: expected 1-based indices 1..{n}")
-        self._alloc_failed = tuple(k - 1 for k in self.failed_rotors)
+        self._alloc_failed = _rotor_indices(self.failed_rotors, self._airframe.n_rotors,
+                                            "failed_rotors")
         try:
             mixer_matrix(self._airframe.effectiveness, self._alloc_failed)  # rank check
         except np.linalg.LinAlgError:
@@ -823,15 +829,10 @@ class Scenario(_Model):
 
     @model_validator(mode="after")
     def _check_model(self):
-        af = self.airframe.airframe
-        known = self.model.failed_rotors
-        if known is not None:
-            n = af.n_rotors
-            bad = [k for k in known if k > n]
-            if bad:
-                raise ValueError(f"model.failed_rotors = {known}: expected 1-based indices 1..{n}")
+        if self.model.failed_rotors is not None:
+            known = self.known_failed_rotors  # each checked against the rotor count
             try:
-                mixer_matrix(self.model_airframe.effectiveness, tuple(k - 1 for k in known))
+                mixer_matrix(self.model_airframe.effectiveness, known)
             except ValueError as exc:
                 raise ValueError(f"model.{exc}") from None
         return self
@@ -856,7 +857,8 @@ class Scenario(_Model):
     def known_failed_rotors(self) -> tuple[int, ...]:
         """0-based rotors the mixer knows to be failed from the start."""
         if self.model.failed_rotors is not None:
-            return tuple(k - 1 for k in self.model.failed_rotors)
+            return _rotor_indices(self.model.failed_rotors, self.airframe.airframe.n_rotors,
+                                  "model.failed_rotors")
         return self.airframe._alloc_failed
 
     def compile(self) -> CompiledScenario:

@@ -250,8 +250,7 @@ def psi_gains(base: str) -> dict:
     from .scenario import load_scenario
 
     sc = load_scenario(base)
-    lo, hi = hover_moment_capability(sc.airframe.airframe,
-                                     [k - 1 for k in sc.airframe.failed_rotors])["yaw"]
+    lo, hi = hover_moment_capability(sc.airframe.airframe, sc.airframe.failed_indices)["yaw"]
     g = sc.gains.psi.model_dump()
     g.update(output_limits=[float(f"{lo:.3g}"), float(f"{hi:.3g}")], anti_windup="conditional")
     return g

@@ -37,8 +37,8 @@ model and the plant, and what the model's design does on the plant) and
 
 from __future__ import annotations
 
-import math
-
+from ..output import json_ready
+from ..validate import real
 from .feasibility import (
     HEADROOM_WARN,
     TILT_MARGIN_WARN,
@@ -59,7 +59,7 @@ from .linear import (
     double_integrator,
     pid_controller,
 )
-from .table import SEVERITIES, CheckReport, Finding, _clean, render
+from .table import SEVERITIES, CheckReport, Finding, render
 from .vehicle import model_differences, model_vehicle, plant_vehicle
 
 __all__ = [
@@ -97,9 +97,10 @@ def run_check(scenario, ts_values=DEFAULT_TS_VALUES) -> CheckReport:
     -------
     CheckReport
     """
-    ts_values = tuple(sorted(float(t) for t in ts_values))
-    if not ts_values or any(not (math.isfinite(t) and t > 0.0) for t in ts_values):
-        raise ValueError(f"ts_values: got {ts_values!r}; expected sample times > 0 s")
+    ts_values = tuple(sorted(real(f"ts_values[{i}]", t, lo=0.0, lo_open=True,
+                                  expected="a sample time > 0 s") for i, t in enumerate(ts_values)))
+    if not ts_values:
+        raise ValueError("ts_values: got no sample time; expected sample times > 0 s")
     ts = float(scenario.timing.ts_s)
     findings: list[Finding] = []
     data: dict = {"scenario": scenario.name, "ts_s": ts, "ts_values": list(ts_values),
@@ -166,7 +167,7 @@ def _with_plant(scenario, data, findings, differs, model_setup, ts) -> list[Find
         groups.append(("tilt", f_tilt))
     extra: list[Finding] = []
     for key, fs in groups:
-        if plant.trim_wrench is None or _clean(scratch[key]) != _clean(data[key]):
+        if plant.trim_wrench is None or json_ready(scratch[key]) != json_ready(data[key]):
             pdata[key] = scratch[key]
             extra += fs
     if model_setup is None:

@@ -7,11 +7,10 @@ and also when the output is piped (rich then assumes 80 columns).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-import numpy as np
+from ..output import json_ready
 
 __all__ = ["SEVERITIES", "CheckReport", "Finding", "render"]
 
@@ -34,26 +33,6 @@ class Finding(NamedTuple):
     topic: str
     message: str
     numbers: dict
-
-
-def _clean(obj):
-    """JSON-ready copy: numpy -> Python, non-finite floats -> None, tuples -> lists."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, bool | np.bool_):
-        return bool(obj)
-    if isinstance(obj, int | np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, complex | np.complexfloating):
-        return [_clean(obj.real), _clean(obj.imag)]
-    return obj
 
 
 @dataclass
@@ -90,7 +69,7 @@ class CheckReport:
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (non-finite numbers become ``None``)."""
-        return _clean({
+        return json_ready({
             "scenario_name": self.scenario_name,
             "findings": [f._asdict() for f in self.findings],
             "blocking": [f.topic for f in self.blocking],
