@@ -64,14 +64,14 @@ def test_no_compiled_module_depends_on_a_front_end_left_out_of_the_hash():
 def test_hash_changes_with_a_compiled_module_and_not_with_a_front_end(tmp_path):
     root = tmp_path / "octopid"
     shutil.copytree(PKG, root, ignore=shutil.ignore_patterns("__pycache__"))
-    h0 = _numba_cache._source_hash(root)
-    assert h0 == _numba_cache._source_hash(PKG)
+    h0 = _numba_cache.source_hash(root)
+    assert h0 == _numba_cache.source_hash(PKG)
     (root / "cli.py").write_text((root / "cli.py").read_text() + "\n# edited\n")
     (root / "study" / "engine.py").write_text("# edited\n")
-    assert _numba_cache._source_hash(root) == h0
+    assert _numba_cache.source_hash(root) == h0
     (root / "control" / "layout.py").write_text((root / "control" / "layout.py").read_text() + "\n")
-    assert _numba_cache._source_hash(root) != h0
+    assert _numba_cache.source_hash(root) != h0
     (root / "new_module.py").write_text("X = 1\n")  # a new module is hashed until listed
-    h1 = _numba_cache._source_hash(root)
+    h1 = _numba_cache.source_hash(root)
     (root / "new_module.py").write_text("X = 2\n")
-    assert _numba_cache._source_hash(root) != h1
+    assert _numba_cache.source_hash(root) != h1

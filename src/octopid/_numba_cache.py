@@ -32,8 +32,9 @@ import os
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
-__all__ = ["configure", "warn"]
+__all__ = ["configure", "source_hash", "warn"]
 
 _warned: set[str] = set()
 _saving = [True]  # cleared when the cache cannot be written
@@ -114,13 +115,14 @@ class _PatchOnImport(importlib.abc.MetaPathFinder):
         spec = importlib.util.find_spec(name)
         if spec is None or spec.loader is None:
             return spec
-        exec_module = spec.loader.exec_module
+        loader: Any = spec.loader  # its exec_module is replaced on this instance
+        exec_module = loader.exec_module
 
         def exec_and_patch(module):
             exec_module(module)
             _patch(module)
 
-        spec.loader.exec_module = exec_and_patch
+        loader.exec_module = exec_and_patch
         return spec
 
 
@@ -140,7 +142,7 @@ def _hashed(rel: str) -> bool:
     return not any(rel == f or (f.endswith("/") and rel.startswith(f)) for f in FRONT_ENDS)
 
 
-def _source_hash(root: Path | None = None) -> str:
+def source_hash(root: Path | None = None) -> str:
     """Hash of the package's source files outside ``FRONT_ENDS`` (16 hex digits)."""
     root = Path(__file__).resolve().parent if root is None else root
     h = hashlib.sha256()
@@ -173,7 +175,7 @@ def configure() -> str | None:
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"),
         "octopid",
     )
-    name = f"numba-{_source_hash()}"
+    name = f"numba-{source_hash()}"
     d = Path(base) / name
     if not _writable(d):
         wanted = d

@@ -283,7 +283,8 @@ class Interrupted(KeyboardInterrupt):
         self.signum = signum
 
 
-_stopping = []  # (time, signal) of the last interrupt raised (a list: set from the handler)
+#: (time, signal) of the last interrupt raised (a list: set from the handler)
+_stopping: list[tuple[float, int]] = []
 #: seconds after an interrupt during which further signals are ignored (the clean-up)
 CLEANUP_GRACE_S = 5.0
 
@@ -357,7 +358,7 @@ def _in_child(fn):
     if pid == 0:  # child: never returns into the caller's code
         code = 1
         try:
-            stopping = []
+            stopping: list[int] = []
 
             def stop(signum, frame):
                 if not stopping:  # unwind once (temporary files are removed on the way)

@@ -48,7 +48,7 @@ from .trajectory import (
 )
 from .validate import MAX_MAGNITUDE, show
 from .world.aero import pack_aero
-from .world.faults import RotorFault, allocators_for_faults, pack_faults
+from .world.faults import RotorFault, allocators_for_faults, pack_faults, rotor_index
 from .world.ground import pack_ground
 from .world.rng import NSTREAMS, STREAM_SENSORS, STREAM_WIND, seed_state
 from .world.sensors import new_sensor_state, pack_sensors, sensor_profile, sensors_enabled
@@ -63,6 +63,8 @@ __all__ = [
     "preset_path",
     "preset_descriptions",
     "apply_overrides",
+    "format_errors",
+    "read_number",
 ]
 
 
@@ -101,7 +103,7 @@ MAX_FILE_BYTES = 4_000_000
 
 class _BadFloat(str):
     """A TOML float literal that does not survive conversion (overflow to inf, underflow to
-    0); :func:`_number` refuses it with the literal as written."""
+    0); :func:`read_number` refuses it with the literal as written."""
 
 
 def _parse_float(text: str):
@@ -156,15 +158,16 @@ def _as_float(v: Any, allow_inf: bool, tiny_ok: bool = False) -> float:
     return v
 
 
-def _number(v: Any) -> Any:
-    """Accept ints, floats and ``"[-][a*]pi[/b]"`` strings that give 0 or a finite number
-    of magnitude in [1e-12, 1e12]; reject bools, NaN, infinities, other strings, integers
-    too large for a double and TOML literals that overflow or underflow."""
+def read_number(v: Any) -> Any:
+    """A scenario number as a float: accept ints, floats and ``"[-][a*]pi[/b]"`` strings
+    that give 0 or a finite number of magnitude in [1e-12, 1e12]; reject (ValueError) bools,
+    NaN, infinities, other strings, integers too large for a double and TOML literals that
+    overflow or underflow."""
     return _as_float(v, allow_inf=False)
 
 
 def _limit(v: Any) -> Any:
-    """Like :func:`_number`, but ``inf`` / ``-inf`` are accepted (a limit that is off)."""
+    """Like :func:`read_number`, but ``inf`` / ``-inf`` are accepted (a limit that is off)."""
     return _as_float(v, allow_inf=True)
 
 
@@ -176,7 +179,7 @@ def _positive(v: Any) -> Any:
 
 
 def _coord(v: Any) -> Any:
-    v = _number(v)
+    v = read_number(v)
     if isinstance(v, float) and abs(v) > MAX_COORD:
         raise ValueError(f"expected a number of magnitude <= {MAX_COORD:g}")
     return v
@@ -194,10 +197,10 @@ def _not_nan(v: float) -> float:
     return v
 
 
-Num = Annotated[float, BeforeValidator(_number)]
+Num = Annotated[float, BeforeValidator(read_number)]
 Limit = Annotated[float, BeforeValidator(_limit)]
-Finite = Annotated[float, BeforeValidator(_number), Field(allow_inf_nan=False)]
-NonNeg = Annotated[float, BeforeValidator(_number), Field(ge=0.0, allow_inf_nan=False)]
+Finite = Annotated[float, BeforeValidator(read_number), Field(allow_inf_nan=False)]
+NonNeg = Annotated[float, BeforeValidator(read_number), Field(ge=0.0, allow_inf_nan=False)]
 Pos = Annotated[float, BeforeValidator(_positive), Field(allow_inf_nan=False)]
 Coord = Annotated[float, BeforeValidator(_coord), Field(allow_inf_nan=False)]
 Vec3 = Annotated[list[Coord], Field(min_length=3, max_length=3)]
@@ -225,6 +228,15 @@ def _unique_rotors(v: list[int]) -> list[int]:
         raise ValueError(f"rotor {', '.join(map(str, dup))} listed twice; expected each "
                          "failed rotor once")
     return v
+
+
+def _rotor_indices(rotors: list[int], n: int, key: str) -> tuple[int, ...]:
+    """0-based indices of the 1-based rotor numbers ``rotors`` (``world.faults.rotor_index``),
+    or the scenario's one-line error naming ``key`` and the list."""
+    try:
+        return tuple(rotor_index(k, n) for k in rotors)
+    except ValueError:
+        raise ValueError(f"{key} = {rotors}: expected 1-based indices 1..{n}") from None
 
 
 #: 1-based rotor indices, each at most once
@@ -294,11 +306,8 @@ class AirframeSpec(_Model):
             self._airframe = self._make_airframe(pos, spins)
         except ValueError as exc:
             raise ValueError(str(exc).removeprefix("airframe.")) from None
-        n = self._airframe.n_rotors
-        bad = [k for k in self.failed_rotors if k > n]
-        if bad:
-            raise ValueError(f"failed_rotors = {self.failed_rotors}: expected 1-based indices 1..{n}")
-        self._alloc_failed = tuple(k - 1 for k in self.failed_rotors)
+        self._alloc_failed = _rotor_indices(self.failed_rotors, self._airframe.n_rotors,
+                                            "failed_rotors")
         try:
             mixer_matrix(self._airframe.effectiveness, self._alloc_failed)  # rank check
         except np.linalg.LinAlgError:
@@ -327,15 +336,22 @@ class AirframeSpec(_Model):
 
     @property
     def airframe(self) -> Airframe:
+        if self._airframe is None:  # set by the validator of every constructed spec
+            raise RuntimeError("AirframeSpec.airframe: the spec was not validated")
         return self._airframe
+
+    @property
+    def failed_indices(self) -> tuple[int, ...]:
+        """``failed_rotors`` as 0-based indices (the rotors of the plant that produce nothing)."""
+        return self._alloc_failed
 
 
 class LimitsSpec(_Model):
     """Table 4 saturations (the rotor-speed limits live in ``airframe``)."""
 
     thrust_N: Pair = [0.0, 156.0]
-    phi_d_rad: Pair = ["-pi/10", "pi/10"]
-    theta_d_rad: Pair = ["-pi/10", "pi/10"]
+    phi_d_rad: Pair = [-math.pi / 10, math.pi / 10]  # what "-pi/10", "pi/10" parse to
+    theta_d_rad: Pair = [-math.pi / 10, math.pi / 10]
     u_phi_Nm: Pair = [-20.0, 20.0]
     u_theta_Nm: Pair = [-20.0, 20.0]
     u_psi_Nm: Pair = [-13.0, 13.0]
@@ -354,10 +370,10 @@ class LimitsSpec(_Model):
         return v
 
 
-class ClassicGains(_Model):
-    """Classic PID (eq. 24, 26, 28); the options are off in paper mode."""
+class _PidGains(_Model):
+    """The fields and options every PID row has; ``type`` names the kind (first field)."""
 
-    type: Literal["classic"]
+    type: str
     kp: NonNeg
     ki: NonNeg
     kd: NonNeg
@@ -371,9 +387,6 @@ class ClassicGains(_Model):
     def _check_pair(cls, v):
         return _pair(v)
 
-    def pack(self) -> np.ndarray:
-        return pack_classic(self.kp, self.ki, self.kd, **self._options())
-
     def _options(self):
         return dict(
             output_limits=tuple(self.output_limits),
@@ -383,7 +396,16 @@ class ClassicGains(_Model):
         )
 
 
-class ExpertGains(ClassicGains):
+class ClassicGains(_PidGains):
+    """Classic PID (eq. 24, 26, 28); the options are off in paper mode."""
+
+    type: Literal["classic"]
+
+    def pack(self) -> np.ndarray:
+        return pack_classic(self.kp, self.ki, self.kd, **self._options())
+
+
+class ExpertGains(_PidGains):
     """Expert PID (Sec. 3.1, Algorithm 1)."""
 
     type: Literal["expert"]
@@ -499,7 +521,7 @@ class WaypointsSpec(_Model):
     kind: Literal["waypoints"]
     points_m: Annotated[list[Vec3], Field(min_length=1, max_length=1000)]
     hold_s: NonNeg | list[NonNeg] = 2.0
-    speed_m_s: Annotated[float, BeforeValidator(_number), Field(gt=0.0)] = 1.0
+    speed_m_s: Annotated[float, BeforeValidator(read_number), Field(gt=0.0)] = 1.0
     start_m: Vec3 | None = None
     psi_d_rad: Finite = 0.0
 
@@ -544,7 +566,7 @@ class AllocationSpec(_Model):
 class SafetySpec(_Model):
     """Divergence detection: the run stops when one of these is exceeded."""
 
-    max_tilt_deg: Annotated[float, BeforeValidator(_number), Field(gt=0.0, lt=90.0)] = 80.0
+    max_tilt_deg: Annotated[float, BeforeValidator(read_number), Field(gt=0.0, lt=90.0)] = 80.0
     max_position_error_m: Pos = 50.0
 
 
@@ -570,7 +592,7 @@ class WindSpec(_Model):
     turbulence: Literal["none", "light", "moderate", "severe"] = "none"
     sigma_m_s: Annotated[list[NonNeg], Field(min_length=3, max_length=3)] | None = None
     length_m: Annotated[list[Pos], Field(min_length=3, max_length=3)] | None = None
-    altitude_m: Annotated[float, BeforeValidator(_number), Field(gt=0.0, le=304.8)] = 10.0
+    altitude_m: Annotated[float, BeforeValidator(read_number), Field(gt=0.0, le=304.8)] = 10.0
     airspeed_floor_m_s: Pos = 1.0
     airspeed_m_s: Pos | None = None
     gusts: Annotated[list[GustSpec], Field(max_length=100)] = []
@@ -629,7 +651,7 @@ class FaultSpec(_Model):
     rotor: Annotated[int, Field(ge=1)]
     t_s: NonNeg
     kind: Literal["off", "loss", "stuck"] = "off"
-    effectiveness: Annotated[float, BeforeValidator(_number), Field(ge=0.0, le=1.0)] | None = None
+    effectiveness: Annotated[float, BeforeValidator(read_number), Field(ge=0.0, le=1.0)] | None = None
     detection_delay_s: NonNeg | Literal["never"] = 0.0
 
     @model_validator(mode="after")
@@ -654,7 +676,7 @@ class GroundSpec(_Model):
     enabled: bool = True
     height_m: Finite = 0.0
     max_touchdown_speed_m_s: Pos = 1.5
-    max_touchdown_tilt_deg: Annotated[float, BeforeValidator(_number), Field(gt=0.0, lt=90.0)] = 30.0
+    max_touchdown_tilt_deg: Annotated[float, BeforeValidator(read_number), Field(gt=0.0, lt=90.0)] = 30.0
 
 
 class ModelSpec(_Model):
@@ -694,7 +716,7 @@ class SE3Spec(_Model):
     kOmega: Gain3 = [29.9, 29.9, 59.4]
     ki: NonNeg | Annotated[list[NonNeg], Field(min_length=3, max_length=3)] = 0.0
     integrator_limit_N: Annotated[float, BeforeValidator(_limit), Field(gt=0.0)] = math.inf
-    tilt_max_rad: Annotated[float, BeforeValidator(_number), Field(gt=0.0, lt=math.pi / 2)] | None = None
+    tilt_max_rad: Annotated[float, BeforeValidator(read_number), Field(gt=0.0, lt=math.pi / 2)] | None = None
     omega_feedforward: bool = False
 
 
@@ -807,15 +829,10 @@ class Scenario(_Model):
 
     @model_validator(mode="after")
     def _check_model(self):
-        af = self.airframe.airframe
-        known = self.model.failed_rotors
-        if known is not None:
-            n = af.n_rotors
-            bad = [k for k in known if k > n]
-            if bad:
-                raise ValueError(f"model.failed_rotors = {known}: expected 1-based indices 1..{n}")
+        if self.model.failed_rotors is not None:
+            known = self.known_failed_rotors  # each checked against the rotor count
             try:
-                mixer_matrix(self.model_airframe.effectiveness, tuple(k - 1 for k in known))
+                mixer_matrix(self.model_airframe.effectiveness, known)
             except ValueError as exc:
                 raise ValueError(f"model.{exc}") from None
         return self
@@ -840,7 +857,8 @@ class Scenario(_Model):
     def known_failed_rotors(self) -> tuple[int, ...]:
         """0-based rotors the mixer knows to be failed from the start."""
         if self.model.failed_rotors is not None:
-            return tuple(k - 1 for k in self.model.failed_rotors)
+            return _rotor_indices(self.model.failed_rotors, self.airframe.airframe.n_rotors,
+                                  "model.failed_rotors")
         return self.airframe._alloc_failed
 
     def compile(self) -> CompiledScenario:
@@ -946,7 +964,7 @@ class Scenario(_Model):
                             "k_rotor_drag": a.k_rotor_drag, "k_z": a.k_z}
         if sensors.shape[0]:
             meta["sensors"] = {"profile": self.sensors.profile}
-        if ground.shape[0]:
+        if g is not None and ground.shape[0]:
             meta["ground"] = {"height_m": g.height_m}
         if maf is not af or set(known) != set(failed):
             meta["model"] = {"mass_kg": maf.mass_kg, "c_T": maf.c_T, "c_Q": maf.c_Q,
@@ -1027,7 +1045,9 @@ def _leaves(d: dict, prefix: str) -> list[tuple[str, Any]]:
     return out
 
 
-def _format_errors(err: ValidationError, source: str) -> ScenarioError:
+def format_errors(err: ValidationError, source: str) -> ScenarioError:
+    """The :class:`ScenarioError` of a pydantic validation of a scenario from ``source``:
+    one line per error, each naming the dotted key, the value and what was expected."""
     lines = []
     for e in err.errors():
         loc = [str(p) for p in e["loc"] if not (isinstance(p, str) and p in _TAGS)]
@@ -1107,7 +1127,7 @@ def preset_descriptions() -> dict[str, str]:
 
 def _check_shape(raw: dict, source: str) -> None:
     """Refuse nesting deeper than MAX_DEPTH and arrays longer than MAX_LIST (iteratively)."""
-    stack = [(raw, "", 1)]
+    stack: list[tuple[dict | list, str, int]] = [(raw, "", 1)]
     while stack:
         node, where, depth = stack.pop()
         if depth > MAX_DEPTH:
@@ -1222,7 +1242,7 @@ def apply_overrides(raw: dict, overrides) -> dict:
         if not key or not all(_KEY_PART.match(p) for p in parts):
             raise ScenarioError(f"--set {show(key)}: expected a dotted key of letters, digits, "
                                 "'_' and '-', such as gains.x.kp")
-        node = raw
+        node: dict | list = raw
         for i, p in enumerate(parts[:-1]):
             if isinstance(node, list):
                 nxt = node[_list_index(node, p, key, ".".join(parts[:i]))]
@@ -1396,7 +1416,7 @@ def load_scenario(path_or_preset, overrides=(), *, memory_budget=None) -> Scenar
     try:
         sc = Scenario.model_validate(raw)
     except ValidationError as exc:
-        raise _format_errors(exc, source) from None
+        raise format_errors(exc, source) from None
     except RecursionError:
         raise ScenarioError(f"{source}: nested too deeply; expected a scenario") from None
     try:

@@ -7,11 +7,10 @@ and also when the output is piped (rich then assumes 80 columns).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 from typing import NamedTuple
 
-import numpy as np
+from ..output import json_ready
 
 __all__ = ["SEVERITIES", "CheckReport", "Finding", "render"]
 
@@ -34,26 +33,6 @@ class Finding(NamedTuple):
     topic: str
     message: str
     numbers: dict
-
-
-def _clean(obj):
-    """JSON-ready copy: numpy -> Python, non-finite floats -> None, tuples -> lists."""
-    if isinstance(obj, dict):
-        return {str(k): _clean(v) for k, v in obj.items()}
-    if isinstance(obj, list | tuple):
-        return [_clean(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return _clean(obj.tolist())
-    if isinstance(obj, bool | np.bool_):
-        return bool(obj)
-    if isinstance(obj, int | np.integer):
-        return int(obj)
-    if isinstance(obj, float | np.floating):
-        v = float(obj)
-        return v if math.isfinite(v) else None
-    if isinstance(obj, complex | np.complexfloating):
-        return [_clean(obj.real), _clean(obj.imag)]
-    return obj
 
 
 @dataclass
@@ -90,7 +69,7 @@ class CheckReport:
 
     def to_dict(self) -> dict:
         """JSON-serialisable form (non-finite numbers become ``None``)."""
-        return _clean({
+        return json_ready({
             "scenario_name": self.scenario_name,
             "findings": [f._asdict() for f in self.findings],
             "blocking": [f.topic for f in self.blocking],
@@ -99,6 +78,24 @@ class CheckReport:
 
 
 _STYLE = {"ok": "green", "warning": "yellow", "blocking": "bold red"}
+
+
+def _fmt_value(v) -> str:
+    if isinstance(v, list) and v and isinstance(v[0], list):  # an inertia matrix
+        diag = [v[i][i] for i in range(3)]
+        off = any(v[i][j] for i in range(3) for j in range(3) if i != j)
+        return f"diag({', '.join(f'{x:g}' for x in diag)}){' + products' if off else ''}"
+    if isinstance(v, list):
+        return "[" + ", ".join(str(x) for x in v) + "]"
+    return f"{v:g}"
+
+
+def plant_line(differs: dict) -> str:
+    """One line saying how the plant differs from the model the check analyses."""
+    parts = [f"{k} {_fmt_value(p['plant'])} (model {_fmt_value(p['model'])})"
+             for k, p in differs.items()]
+    return ("the controller and the mixer are designed on the model (the rows without a tag); "
+            f"the plant differs: {', '.join(parts)}; rows '(plant)': that design flying the plant")
 
 
 def render(report: CheckReport, console=None) -> None:
@@ -121,11 +118,16 @@ def render(report: CheckReport, console=None) -> None:
     # Text objects: the scenario name and the messages are printed verbatim, never as markup
     head = Text()
     head.append(f"octopid check {report.scenario_name}", style="bold")
-    head.append(f": ts {_fmt_ts(d['ts_s'])}, {d['thrust']['n_rotors']} rotors, "
-                f"m {d['thrust']['mass_kg']:g} kg; ")
+    plant = d.get("plant")
+    mass = f"m {d['thrust']['mass_kg']:g} kg"
+    if plant is not None and "mass_kg" in plant["differs"]:
+        mass += f" (plant {plant['differs']['mass_kg']['plant']:g} kg)"
+    head.append(f": ts {_fmt_ts(d['ts_s'])}, {d['thrust']['n_rotors']} rotors, {mass}; ")
     head.append(v.severity.upper(), style=_STYLE[v.severity])
     head.append(f" ({nb} blocking, {nw} warnings)")
     con.print(head)
+    if plant is not None:
+        con.print(Text(plant_line(plant["differs"])))
     table = Table(show_lines=False)
     table.add_column("severity", no_wrap=True)
     table.add_column("topic", style="bold", overflow="fold")
