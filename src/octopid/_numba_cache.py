@@ -142,13 +142,15 @@ def _hashed(rel: str) -> bool:
     return not any(rel == f or (f.endswith("/") and rel.startswith(f)) for f in FRONT_ENDS)
 
 
-def source_hash(root: Path | None = None) -> str:
-    """Hash of the package's source files outside ``FRONT_ENDS`` (16 hex digits)."""
+def source_hash(root: Path | None = None, *, everything: bool = False) -> str:
+    """Hash of the package's source files outside ``FRONT_ENDS`` (16 hex digits); with
+    ``everything``, of every source file (a study's fingerprint: its Python code shapes its
+    table too)."""
     root = Path(__file__).resolve().parent if root is None else root
     h = hashlib.sha256()
     for p in sorted(root.rglob("*.py")):
         rel = p.relative_to(root).as_posix()
-        if _hashed(rel):
+        if everything or _hashed(rel):
             h.update(rel.encode())
             h.update(p.read_bytes())
     return h.hexdigest()[:16]

@@ -73,6 +73,7 @@ reset with seed ``s`` draws the same initial state as a single environment seede
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import gymnasium
 import numpy as np
@@ -143,7 +144,7 @@ ACTIONS = ("wrench", "rotors")
 ACT_WRENCH = 0
 ACT_ROTORS = 1
 
-ENV_IDS = {
+ENV_IDS: dict[str, dict[str, Any]] = {
     "octopid/Hover-v0": {"scenario": "hover"},
     "octopid/Helix-v0": {"scenario": "helix-classic"},
     "octopid/RotorFault-v0": {"scenario": "hover", "base_overrides": [
@@ -270,7 +271,7 @@ def _ov_row_work(w, j):
     """Generated from ``Work``'s own field list (``Work(w.s[j], w.w[j], ...)``): a row of a
     C-contiguous (N, *shape) array is a C-contiguous view, so the flight's ``Work`` has the
     numba types of a single flight's and ``_env_step`` / ``sim._run`` compile once for both."""
-    if not isinstance(w, types.BaseNamedTuple):
+    if not isinstance(w, types.NamedTuple | types.NamedUniTuple):
         return None
     args = ", ".join(f"w.{name}[j]" for name in w.fields)
     scope = {"Work": Work}
@@ -294,7 +295,7 @@ def _ov_borrowed(t):
     vehicle-step on 2 threads).  Borrowed views (``_borrow.borrow``) have no owner, so the
     counting is a null check; the arrays stay alive for the whole call (its arguments).
     """
-    if not isinstance(t, types.BaseNamedTuple):
+    if not isinstance(t, types.NamedTuple | types.NamedUniTuple):
         return None
     args = ", ".join(f"borrow(t.{name})" if isinstance(ty, types.Array) else f"t.{name}"
                      for name, ty in zip(t.fields, t.types, strict=True))
@@ -664,13 +665,15 @@ class OctopidVectorEnv(VectorEnv):
         self._ws0 = np.zeros((N, one.ws.shape[0]))
         self._ss0 = np.zeros((N, one.ss.shape[0]))
         self._needs_reset = np.zeros(N, dtype=bool)
-        self._rngs = [None] * N
+        self._rngs: list[np.random.Generator | None] = [None] * N
         self._started = False
 
-    def _rng(self, j):
-        if self._rngs[j] is None:
-            self._rngs[j], _ = seeding.np_random(None)
-        return self._rngs[j]
+    def _rng(self, j) -> np.random.Generator:
+        rng = self._rngs[j]
+        if rng is None:
+            rng, _ = seeding.np_random(None)
+            self._rngs[j] = rng
+        return rng
 
     def _reset_flights(self, mask, options=None):
         for j in np.flatnonzero(mask):  # only the flights being reset

@@ -282,7 +282,7 @@ def _fingerprint(spec: StudySpec, arms: dict, warmup_s: float) -> str:
 
     doc = {
         "format": _FORMAT,
-        "code": source_hash(),
+        "code": source_hash(everything=True),
         "arms": {k: a.raw for k, a in arms.items()},
         "vary": [[k, d.kind, list(d.args)] for k, d in spec.vary],
         "runs": int(spec.runs), "seed": int(spec.seed), "sampler": spec.sampler,
