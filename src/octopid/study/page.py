@@ -210,6 +210,20 @@ def _versus_charts(dfs: dict, key: str, metric: str, discrete: bool) -> list:
                   note="failure: diverged or crashed; bars: 95 % Wilson interval")]
 
 
+def _error_sections(plan, dfs: dict) -> list:
+    """The tracking error's distribution (each table of ``dfs``) and the error against each
+    varied key: the sections the montecarlo and the compare pages share."""
+    from ..review import Section
+
+    sections = [Section("Tracking error", items=_distribution_charts(dfs, HEADLINE))]
+    versus: list = []
+    for key, dist in zip(plan.keys, plan.dists, strict=True):
+        versus += _versus_charts(dfs, key, HEADLINE, dist.integer)
+    if versus:
+        sections.append(Section("Against each varied key", items=versus))
+    return sections
+
+
 def _failure_map_charts(df: Any, keys: list, arm: str = "") -> list:
     from ..review import Chart
 
@@ -321,13 +335,7 @@ def montecarlo_page(plan: Plan, df: Any, summary: dict, path: Path,
               note="each statistic with its 95 % percentile bootstrap interval (1000 resamples,"
                    " seeded by the study seed); a rule share no flight used is left out"),
     ]))
-    dfs = {name: df}
-    sections.append(Section("Tracking error", items=_distribution_charts(dfs, HEADLINE)))
-    versus: list = []
-    for key, dist in zip(plan.keys, plan.dists, strict=True):
-        versus += _versus_charts(dfs, key, HEADLINE, dist.integer)
-    if versus:
-        sections.append(Section("Against each varied key", items=versus))
+    sections += _error_sections(plan, {name: df})
     maps = _failure_map_charts(df, plan.keys)
     if maps:
         sections.append(Section("Failure map", "The failure rate over each pair of the first "
@@ -423,13 +431,7 @@ def compare_page(plan: Plan, a: Any, b: Any, summary: dict, path: Path,
             note="the same conditions and seed in both arms"
                  + (f"; {out} flights outside the 1-99 % range shown" if out else "")))
     sections.append(Section("Paired differences", items=pitems))
-    dfs = {na: a, nb: b}
-    sections.append(Section("Tracking error", items=_distribution_charts(dfs, HEADLINE)))
-    versus: list = []
-    for key, dist in zip(plan.keys, plan.dists, strict=True):
-        versus += _versus_charts(dfs, key, HEADLINE, dist.integer)
-    if versus:
-        sections.append(Section("Against each varied key", items=versus))
+    sections += _error_sections(plan, {na: a, nb: b})
     maps = _failure_map_charts(a, plan.keys, na) + _failure_map_charts(b, plan.keys, nb)
     if maps:
         sections.append(Section("Failure maps", "The failure rate of each arm over each pair "
