@@ -603,6 +603,36 @@ def work_dirs(parent: Path, name: str) -> list[Path]:
 
 
 @needs_proc
+def test_sigint_while_the_kernel_compiles_is_a_clean_interrupt(tmp_path):
+    """Ctrl-C before the flight's first step (an empty numba cache: the kernel is being
+    compiled): exit 130 with one line, no partial result, nothing left behind."""
+    out = tmp_path / "o"
+    e = env()
+    e["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")  # cold: compiling takes > 10 s
+    p = subprocess.Popen([*CLI, "run", "hover", "--out", str(out), "--no-plots"], cwd=tmp_path,
+                         env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                         start_new_session=True, preexec_fn=_default_sigint)
+    try:
+        t_end = time.monotonic() + 60.0
+        while p.poll() is None and not work_dirs(tmp_path, "o") and time.monotonic() < t_end:
+            time.sleep(0.005)
+        time.sleep(0.2)  # inside simulate(): the compile of the kernel has begun
+        interrupted = p.poll() is None
+        if interrupted:
+            os.killpg(p.pid, signal.SIGINT)
+        _, err = p.communicate(timeout=120)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+            p.wait()
+    wait_group(p.pid)
+    assert interrupted, "the run ended before the signal"
+    assert p.returncode == 130, err
+    assert err.splitlines() == ["octopid: interrupted"], err
+    assert not out.exists() and work_dirs(tmp_path, "o") == []
+
+
+@needs_proc
 def test_sigint_to_parent_stops_plotting(tmp_path):
     out = tmp_path / "o"
     p = start_helix(out, tmp_path)

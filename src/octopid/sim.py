@@ -642,7 +642,10 @@ def simulate(scenario) -> Result:
     try:
         logs, rows, status, wk = fly_bundle(c.bundle)
     except KeyboardInterrupt as exc:
-        logs, rows = exc.logs_rows  # type: ignore[attr-defined]
+        partial = getattr(exc, "logs_rows", None)
+        if partial is None:  # before the flight's first step (e.g. while numba loads it)
+            raise
+        logs, rows = partial
         r = _result(c.meta, c.bundle, logs, rows, ST_OK, time.perf_counter() - t0)
         r.status = "interrupted"
         r.reason = f"interrupted at t = {float(logs.t[-1]) if rows else 0.0:.3f} s (Ctrl-C)"
