@@ -603,9 +603,12 @@ def work_dirs(parent: Path, name: str) -> list[Path]:
 
 
 @needs_proc
-def test_sigint_while_the_kernel_compiles_is_a_clean_interrupt(tmp_path):
+@pytest.mark.parametrize("delay_s", [0.2, 1.5, 4.0])
+def test_sigint_while_the_kernel_compiles_is_a_clean_interrupt(tmp_path, delay_s):
     """Ctrl-C before the flight's first step (an empty numba cache: the kernel is being
-    compiled): exit 130 with one line, no partial result, nothing left behind."""
+    compiled): exit 130 with one line, no partial result, nothing left behind.  The signal
+    may land in Python code of numba's compiler (it propagates) or in one of llvmlite's ctypes
+    callbacks (Python swallows it there; the run raises it again after the flight)."""
     out = tmp_path / "o"
     e = env()
     e["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")  # cold: compiling takes > 10 s
@@ -616,7 +619,7 @@ def test_sigint_while_the_kernel_compiles_is_a_clean_interrupt(tmp_path):
         t_end = time.monotonic() + 60.0
         while p.poll() is None and not work_dirs(tmp_path, "o") and time.monotonic() < t_end:
             time.sleep(0.005)
-        time.sleep(0.2)  # inside simulate(): the compile of the kernel has begun
+        time.sleep(delay_s)  # inside simulate(): the compile of the kernel has begun
         interrupted = p.poll() is None
         if interrupted:
             os.killpg(p.pid, signal.SIGINT)

@@ -302,12 +302,30 @@ def _on_signal(signum, frame):
     raise Interrupted(signum)
 
 
+def _unraisable(unraisable) -> None:
+    """An interrupt raised where Python cannot propagate it (a ctypes callback of numba's
+    compiler, a ``__del__``) is not printed: :func:`_check_stopping` raises it again at the
+    next point where the run can stop.  Everything else goes to Python's default hook."""
+    if isinstance(unraisable.exc_value, KeyboardInterrupt):
+        return
+    sys.__unraisablehook__(unraisable)
+
+
+def _check_stopping() -> None:
+    """Raise the interrupt of a signal that arrived but was swallowed (see
+    :func:`_unraisable`); called in the normal flow, so any interrupt seen here was lost."""
+    if _stopping:
+        raise Interrupted(_stopping[-1][1])
+
+
 def _install_signal_handlers() -> None:
     """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread.  A SIGINT that was
     ignored when octopid started (a background job) stays ignored."""
+    _stopping.clear()  # main() may run more than once in a process
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         signal.signal(signal.SIGINT, _on_signal)
     signal.signal(signal.SIGTERM, _on_signal)
+    sys.unraisablehook = _unraisable
 
 
 def _die_with_parent(parent: int) -> None:
@@ -538,6 +556,7 @@ def _cmd_run(args) -> int:
                    f"expected a larger --csv-every (now {every}), a shorter run, or another --out")
         work = folder.work  # every file of the run goes here; it becomes `out` at commit
         result = simulate(sc)
+        _check_stopping()  # a Ctrl-C swallowed while numba compiled the kernel
         metrics = compute_metrics(result)
 
         def figures():
