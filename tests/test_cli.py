@@ -563,23 +563,11 @@ def wait_for_work(p: subprocess.Popen, parent: Path, name: str, prefix: tuple[st
         time.sleep(0.005)
 
 
-needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists() or os.name != "posix",
-                                reason="needs POSIX signals and /proc")
-
-
-@needs_proc
-@pytest.mark.parametrize("when", ["after 1.0 s", "during the first write", "after the first figure"])
-def test_sigint_leaves_only_complete_files(tmp_path, when):
-    """Ctrl-C (SIGINT to the whole process group) during a 60 s helix run."""
-    out = tmp_path / "o"
-    p = start_helix(out, tmp_path)
+def sigint_after(p: subprocess.Popen, wait) -> str:
+    """``wait()``, then SIGINT to the run's process group (as a terminal's Ctrl-C); the run's
+    stderr once it and its children have ended.  Fails if the run ended before the signal."""
     try:
-        if when == "after 1.0 s":
-            time.sleep(1.0)
-        elif when == "during the first write":  # the run's temporary folder gets its files
-            wait_for_work(p, tmp_path, "o", ("",))
-        else:  # some files complete, others being written
-            wait_for_work(p, tmp_path, "o", ("fig",))
+        wait()
         interrupted = p.poll() is None
         if interrupted:
             os.killpg(p.pid, signal.SIGINT)
@@ -590,6 +578,29 @@ def test_sigint_leaves_only_complete_files(tmp_path, when):
             p.wait()
     wait_group(p.pid)
     assert interrupted, "the run ended before the signal"
+    return err
+
+
+needs_proc = pytest.mark.skipif(not Path("/proc/self/stat").exists() or os.name != "posix",
+                                reason="needs POSIX signals and /proc")
+
+
+@needs_proc
+@pytest.mark.parametrize("when", ["after 1.0 s", "during the first write", "after the first figure"])
+def test_sigint_leaves_only_complete_files(tmp_path, when):
+    """Ctrl-C (SIGINT to the whole process group) during a 60 s helix run."""
+    out = tmp_path / "o"
+    p = start_helix(out, tmp_path)
+
+    def wait():
+        if when == "after 1.0 s":
+            time.sleep(1.0)
+        elif when == "during the first write":  # the run's temporary folder gets its files
+            wait_for_work(p, tmp_path, "o", ("",))
+        else:  # some files complete, others being written
+            wait_for_work(p, tmp_path, "o", ("fig",))
+
+    err = sigint_after(p, wait)
     assert p.returncode in (0, 130), err
     if p.returncode == 130:
         assert err.splitlines() == ["octopid: interrupted"], err
@@ -615,21 +626,14 @@ def test_sigint_while_the_kernel_compiles_is_a_clean_interrupt(tmp_path, delay_s
     p = subprocess.Popen([*CLI, "run", "hover", "--out", str(out), "--no-plots"], cwd=tmp_path,
                          env=e, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True, preexec_fn=_default_sigint)
-    try:
+
+    def wait():
         t_end = time.monotonic() + 60.0
         while p.poll() is None and not work_dirs(tmp_path, "o") and time.monotonic() < t_end:
             time.sleep(0.005)
         time.sleep(delay_s)  # inside simulate(): the compile of the kernel has begun
-        interrupted = p.poll() is None
-        if interrupted:
-            os.killpg(p.pid, signal.SIGINT)
-        _, err = p.communicate(timeout=120)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
-            p.wait()
-    wait_group(p.pid)
-    assert interrupted, "the run ended before the signal"
+
+    err = sigint_after(p, wait)
     assert p.returncode == 130, err
     assert err.splitlines() == ["octopid: interrupted"], err
     assert not out.exists() and work_dirs(tmp_path, "o") == []
