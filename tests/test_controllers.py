@@ -259,3 +259,16 @@ def test_octopid_run_flies_the_new_presets(tmp_path):
         text = " ".join(p.stdout.split())
         assert f"expert rules: none (controller kind '{kind}', not the PID cascade)" in text
         assert "classic PIDs" not in text
+
+
+def test_shared_saturation_and_wrap():
+    """control.saturate: the one clip (a bound counts as clipped) and yaw wrap of every kind."""
+    import math
+
+    from octopid.control.saturate import sat, wrap_pi
+
+    assert sat(0.5, -1.0, 1.0) == (0.5, False)
+    assert sat(1.0, -1.0, 1.0) == (1.0, True) and sat(3.0, -1.0, 1.0) == (1.0, True)
+    assert sat(-2.0, -1.0, 1.0) == (-1.0, True)
+    assert wrap_pi(math.pi) == -math.pi and wrap_pi(-math.pi) == -math.pi
+    assert wrap_pi(3 * math.pi / 2) == pytest.approx(-math.pi / 2, abs=1e-15)

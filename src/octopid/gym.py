@@ -108,6 +108,7 @@ from .control.layout import (
     R_Y,
     R_Z,
 )
+from .control.saturate import wrap_pi
 from .sim import (
     FV_T_END,
     IV_STEP,
@@ -159,11 +160,6 @@ ENV_IDS: dict[str, dict[str, Any]] = {
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _wrap_pi(a):
-    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def _clip1(v):
     if v > 1.0:
         return 1.0
@@ -212,14 +208,14 @@ def _observe(b, wk, t, a, a_hover, weights, obs):
     obs[12] = ref[R_X] - m[0]
     obs[13] = ref[R_Y] - m[1]
     obs[14] = ref[R_Z] - m[2]
-    obs[15] = _wrap_pi(ref[R_PSI] - m[8])
+    obs[15] = wrap_pi(ref[R_PSI] - m[8])
     obs[16] = ref[R_VX]
     obs[17] = ref[R_VY]
     obs[18] = ref[R_VZ]
     ex = ref[R_X] - s[0]
     ey = ref[R_Y] - s[1]
     ez = ref[R_Z] - s[2]
-    epsi = _wrap_pi(ref[R_PSI] - s[8])
+    epsi = wrap_pi(ref[R_PSI] - s[8])
     da = 0.0
     for j in range(a.shape[0]):
         d = _clip1(a[j]) - a_hover[j]

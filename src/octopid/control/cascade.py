@@ -20,7 +20,6 @@ import math
 import numpy as np
 from numba import njit
 
-from ..flags import Sat
 from .axis import axis_step
 from .layout import (
     AX_PHI,
@@ -60,12 +59,10 @@ from .layout import (
     R_Y,
     R_Z,
 )
+from .saturate import SAT_MOMENT, SAT_THRUST_CMD, SAT_TILT_REF, sat, wrap_pi
 
 __all__ = ["LIMIT_NAMES", "pack_limits", "pack_feedforward", "cascade_step"]
 
-SAT_THRUST_CMD = int(Sat.THRUST)
-SAT_TILT_REF = int(Sat.TILT_REF)
-SAT_MOMENT = int(Sat.MOMENT)
 
 
 def pack_limits(**limits) -> np.ndarray:
@@ -96,21 +93,6 @@ def pack_feedforward(velocity_gain=(0.0, 0.0, 0.0), acceleration_xy: float = 0.0
         raise ValueError(f"feed-forward gains: got {v[:FF_ON].tolist()}; expected finite numbers")
     v[FF_ON] = 1.0 if np.any(v[:FF_ON] != 0.0) else 0.0
     return v
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _sat(v, lo, hi):
-    if v >= hi:
-        return hi, True
-    if v <= lo:
-        return lo, True
-    return v, False
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _wrap_pi(a):
-    """Angle wrapped to [-pi, pi) (the yaw error, so that psi_d = 0 and psi = 359 deg agree)."""
-    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -168,8 +150,8 @@ def cascade_step(s, ref, par, st, lim, ff, mass, g, ts, u_out, gamma_out, att_re
             # eq. 29 with the saturation of Table 4
             sps = math.sin(psi)
             cps = math.cos(psi)
-            phi_d, c1 = _sat(sps * ux - cps * uy, lim[L_PHI_D_MIN], lim[L_PHI_D_MAX])
-            theta_d, c2 = _sat(cps * ux + sps * uy, lim[L_THETA_D_MIN], lim[L_THETA_D_MAX])
+            phi_d, c1 = sat(sps * ux - cps * uy, lim[L_PHI_D_MIN], lim[L_PHI_D_MAX])
+            theta_d, c2 = sat(cps * ux + sps * uy, lim[L_THETA_D_MIN], lim[L_THETA_D_MAX])
             if c1 or c2:
                 flags |= SAT_TILT_REF
             # altitude, eq. 24
@@ -180,7 +162,7 @@ def cascade_step(s, ref, par, st, lim, ff, mass, g, ts, u_out, gamma_out, att_re
                 u_out[AX_Z] += ff[FF_VEL_Z] * ref[R_VZ] + ff[FF_ACC_Z] * ref[R_AZ]
             # eq. 23 (z up), eq. 25
             f_cmd = mass * (g + u_out[AX_Z]) / (math.cos(theta_d) * math.cos(phi_d))
-            f_sat, c3 = _sat(f_cmd, lim[L_THRUST_MIN], lim[L_THRUST_MAX])
+            f_sat, c3 = sat(f_cmd, lim[L_THRUST_MIN], lim[L_THRUST_MAX])
             if c3:
                 flags |= SAT_THRUST_CMD
             # attitude, eq. 26 and eq. 27
@@ -190,15 +172,15 @@ def cascade_step(s, ref, par, st, lim, ff, mass, g, ts, u_out, gamma_out, att_re
             e = theta_d - theta
             yk = theta
         else:
-            e = _wrap_pi(ref[R_PSI] - psi)
+            e = wrap_pi(ref[R_PSI] - psi)
             yk = psi
         u_out[k] = axis_step(par, st, k, e, yk, ts)
     uphi = u_out[AX_PHI]
     uth = u_out[AX_THETA]
     upsi = u_out[AX_PSI]
-    mphi, c4 = _sat(uphi, lim[L_U_PHI_MIN], lim[L_U_PHI_MAX])
-    mth, c5 = _sat(uth, lim[L_U_THETA_MIN], lim[L_U_THETA_MAX])
-    mpsi, c6 = _sat(upsi, lim[L_U_PSI_MIN], lim[L_U_PSI_MAX])
+    mphi, c4 = sat(uphi, lim[L_U_PHI_MIN], lim[L_U_PHI_MAX])
+    mth, c5 = sat(uth, lim[L_U_THETA_MIN], lim[L_U_THETA_MAX])
+    mpsi, c6 = sat(upsi, lim[L_U_PSI_MIN], lim[L_U_PSI_MAX])
     if c4 or c5 or c6:
         flags |= SAT_MOMENT
     gamma_out[0] = f_sat

@@ -20,7 +20,6 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..flags import Sat
 from .cascade import cascade_step
 from .layout import (
     CTRL_CASCADE,
@@ -37,24 +36,13 @@ from .layout import (
     L_U_THETA_MIN,
 )
 from .lqr import lqr_step
+from .saturate import SAT_MOMENT, SAT_THRUST_CMD, sat
 from .se3 import se3_step
 
 __all__ = ["controller_step", "external_step", "CONTROLLER_KINDS"]
 
 #: scenario name of each controller kind -> its code in the bundle (``Bundle.ctrl_kind``)
 CONTROLLER_KINDS = {"cascade": CTRL_CASCADE, "se3": CTRL_SE3, "lqr": CTRL_LQR}
-
-_SAT_THRUST = int(Sat.THRUST)
-_SAT_MOMENT = int(Sat.MOMENT)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _clamp(v, lo, hi):
-    if v >= hi:
-        return hi, True
-    if v <= lo:
-        return lo, True
-    return v, False
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -63,13 +51,13 @@ def external_step(cst, lim, u_out, gamma_out, att_ref_out):
 
     ``u_out`` receives the wrench as given (and two zeros), ``att_ref_out`` zeros.
     """
-    f, c1 = _clamp(cst[EXT_GAMMA], lim[L_THRUST_MIN], lim[L_THRUST_MAX])
-    m1, c2 = _clamp(cst[EXT_GAMMA + 1], lim[L_U_PHI_MIN], lim[L_U_PHI_MAX])
-    m2, c3 = _clamp(cst[EXT_GAMMA + 2], lim[L_U_THETA_MIN], lim[L_U_THETA_MAX])
-    m3, c4 = _clamp(cst[EXT_GAMMA + 3], lim[L_U_PSI_MIN], lim[L_U_PSI_MAX])
-    flags = _SAT_THRUST if c1 else 0
+    f, c1 = sat(cst[EXT_GAMMA], lim[L_THRUST_MIN], lim[L_THRUST_MAX])
+    m1, c2 = sat(cst[EXT_GAMMA + 1], lim[L_U_PHI_MIN], lim[L_U_PHI_MAX])
+    m2, c3 = sat(cst[EXT_GAMMA + 2], lim[L_U_THETA_MIN], lim[L_U_THETA_MAX])
+    m3, c4 = sat(cst[EXT_GAMMA + 3], lim[L_U_PSI_MIN], lim[L_U_PSI_MAX])
+    flags = SAT_THRUST_CMD if c1 else 0
     if c2 or c3 or c4:
-        flags |= _SAT_MOMENT
+        flags |= SAT_MOMENT
     for j in range(4):
         u_out[j] = cst[EXT_GAMMA + j]
     u_out[4] = 0.0

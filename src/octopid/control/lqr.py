@@ -50,7 +50,6 @@ import math
 import numpy as np
 from numba import njit
 
-from ..flags import Sat
 from .layout import (
     L_THRUST_MAX,
     L_THRUST_MIN,
@@ -79,6 +78,7 @@ from .layout import (
     R_Y,
     R_Z,
 )
+from .saturate import SAT_MOMENT, SAT_THRUST_CMD, sat, wrap_pi
 
 __all__ = [
     "hover_jacobian",
@@ -91,8 +91,6 @@ __all__ = [
     "closed_loop_poles",
 ]
 
-SAT_THRUST_CMD = int(Sat.THRUST)
-SAT_MOMENT = int(Sat.MOMENT)
 
 
 # --------------------------------------------------------------------------------------------
@@ -347,20 +345,6 @@ def check_findings(scenario) -> list[tuple[str, str, str, dict]]:
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _wrap_pi(a):
-    return a - 2.0 * math.pi * math.floor((a + math.pi) / (2.0 * math.pi))
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _sat(v, lo, hi):
-    if v >= hi:
-        return hi, True
-    if v <= lo:
-        return lo, True
-    return v, False
-
-
-@njit(cache=True, error_model="numpy", inline="always")
 def _k_row(ctrl, row, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11, e12, e13, e14):
     """``K[row] . x_e`` (the packed gain is indexed, never sliced)."""
     b = LQR_K + LQR_NX * row
@@ -429,7 +413,7 @@ def lqr_step(s, ref, ctrl, cst, lim, mass, g, ts, u_out, gamma_out, att_out):
     e5 = dvz
     e6 = s[6] - phi_r
     e7 = s[7] - theta_r
-    e8 = _wrap_pi(psi - ref[R_PSI])
+    e8 = wrap_pi(psi - ref[R_PSI])
     e9 = s[9]
     e10 = s[10]
     e11 = s[11]
@@ -438,12 +422,12 @@ def lqr_step(s, ref, ctrl, cst, lim, mass, g, ts, u_out, gamma_out, att_out):
     ty = -_k_row(ctrl, 2, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11, ix, iy, iz)
     tz = -_k_row(ctrl, 3, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11, ix, iy, iz)
     f_cmd = (mass * (g + az) - f_fb) / (math.cos(s[6]) * math.cos(s[7]))
-    f_sat, c1 = _sat(f_cmd, lim[L_THRUST_MIN], lim[L_THRUST_MAX])
+    f_sat, c1 = sat(f_cmd, lim[L_THRUST_MIN], lim[L_THRUST_MAX])
     if c1:
         flags |= SAT_THRUST_CMD
-    m1, c2 = _sat(tx, lim[L_U_PHI_MIN], lim[L_U_PHI_MAX])
-    m2, c3 = _sat(ty, lim[L_U_THETA_MIN], lim[L_U_THETA_MAX])
-    m3, c4 = _sat(tz, lim[L_U_PSI_MIN], lim[L_U_PSI_MAX])
+    m1, c2 = sat(tx, lim[L_U_PHI_MIN], lim[L_U_PHI_MAX])
+    m2, c3 = sat(ty, lim[L_U_THETA_MIN], lim[L_U_THETA_MAX])
+    m3, c4 = sat(tz, lim[L_U_PSI_MIN], lim[L_U_PSI_MAX])
     if c2 or c3 or c4:
         flags |= SAT_MOMENT
     u_out[0] = phi_r

@@ -58,7 +58,6 @@ import numpy as np
 from numba import njit
 
 from ..bundle import MODEL_J
-from ..flags import Sat
 from .layout import (
     L_THRUST_MAX,
     L_THRUST_MIN,
@@ -93,12 +92,10 @@ from .layout import (
     SE3_S_WD,
     SE3_TILT_MAX,
 )
+from .saturate import SAT_MOMENT, SAT_THRUST_CMD, SAT_TILT_REF, sat
 
 __all__ = ["pack_se3", "new_se3_state", "se3_step", "attitude_error"]
 
-SAT_THRUST_CMD = int(Sat.THRUST)
-SAT_TILT_REF = int(Sat.TILT_REF)
-SAT_MOMENT = int(Sat.MOMENT)
 
 
 def _vec3(name, v, lo=0.0):
@@ -154,15 +151,6 @@ def pack_se3(kx, kv, kR, kOmega, ki=0.0, integrator_limit_N=math.inf,
 def new_se3_state() -> np.ndarray:
     """The SE(3) controller's initial state (``SE3_S_*``): no integral, no previous R_d."""
     return np.zeros(NSE3_ST)
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _sat(v, lo, hi):
-    if v >= hi:
-        return hi, True
-    if v <= lo:
-        return lo, True
-    return v, False
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -366,12 +354,12 @@ def se3_step(s, ref, ctrl, cst, lim, mass, g, model, ts, u_out, gamma_out, att_o
     mz = (-ctrl[SE3_KR + 2] * eRz - ctrl[SE3_KW + 2] * eWz + (p * Jq - q * Jp)
           - (model[j + 6] * tx + model[j + 7] * ty + model[j + 8] * tz))
     # saturation (Table 4)
-    f_sat, c1 = _sat(f_cmd, lim[L_THRUST_MIN], lim[L_THRUST_MAX])
+    f_sat, c1 = sat(f_cmd, lim[L_THRUST_MIN], lim[L_THRUST_MAX])
     if c1:
         flags |= SAT_THRUST_CMD
-    m1, c2 = _sat(mx, lim[L_U_PHI_MIN], lim[L_U_PHI_MAX])
-    m2, c3 = _sat(my, lim[L_U_THETA_MIN], lim[L_U_THETA_MAX])
-    m3, c4 = _sat(mz, lim[L_U_PSI_MIN], lim[L_U_PSI_MAX])
+    m1, c2 = sat(mx, lim[L_U_PHI_MIN], lim[L_U_PHI_MAX])
+    m2, c3 = sat(my, lim[L_U_THETA_MIN], lim[L_U_THETA_MAX])
+    m3, c4 = sat(mz, lim[L_U_PSI_MIN], lim[L_U_PSI_MAX])
     if c2 or c3 or c4:
         flags |= SAT_MOMENT
     u_out[0] = fx / mass
