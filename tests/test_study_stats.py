@@ -98,6 +98,20 @@ def test_identical_arms_and_equal_differences_are_degenerate():
                                        degenerate_reason=r["degenerate"])
 
 
+def test_an_arm_that_always_fails_is_not_degenerate():
+    """Every flight of b fails, a's vary: not "identical flights" but the strongest
+    evidence a sign test can give, 12 of 12 (p = 2^-11); found with octopid compare
+    paper-tuned-px4 paper-motors, which said "arm b's 12 flights are identical"."""
+    a = np.linspace(0.01, 0.02, 12)
+    ok, bad = np.zeros(12, dtype=bool), np.ones(12, dtype=bool)
+    r = sst.paired_all(a, ok, np.full(12, np.nan), bad)
+    assert r["degenerate"] is None
+    assert r["sign"]["b_worse"] == 12 and r["sign"]["p"] == pytest.approx(2.0 ** -11)
+    assert r["wilcoxon_p"] is not None
+    # both arms failing every flight: nothing to test
+    r = sst.paired_all(np.full(12, np.nan), bad, np.full(12, np.nan), bad)
+    assert "all equal" in r["degenerate"]
+
 def test_readings_follow_their_intervals():
     # the wind case: the median interval excludes 0, the Wilcoxon p is large
     s = sst.reading("rms_3d_m", [0.057, 0.079], 0.22)

@@ -270,6 +270,21 @@ def ranked_failures(a, a_failed, b, b_failed) -> tuple[np.ndarray, np.ndarray, f
     return a, b, penalty
 
 
+def _degenerate_all(xa, af, xb, bf) -> str | None:
+    """:func:`degenerate` of the ranked values, except that an arm whose every flight failed
+    is not "identical flights": against a varied other arm its pairs still differ (n wins
+    of the other arm in a sign test, p = 2^(1 - n))."""
+    for label, x, f in (("a", xa, af), ("b", xb, bf)):
+        if x.size > 1 and not f.all() and _constant(x):
+            return f"arm {label}'s {x.size} flights are identical"
+    d = xb - xa
+    if d.size == 0:
+        return "no flight to compare"
+    if _constant(d):
+        return f"the {d.size} paired differences are all equal"
+    return None
+
+
 def paired_all(a, a_failed, b, b_failed, seed: int = 0) -> dict:
     """The paired comparison over every flight, a failure ranked worse than any completed
     flight (:func:`ranked_failures`): the sign test, the Wilcoxon signed-rank test, the
@@ -284,7 +299,7 @@ def paired_all(a, a_failed, b, b_failed, seed: int = 0) -> dict:
     out: dict = {"n": int(d.size), "penalty": _value(penalty),
                  "failure_pairs": {"a_only": int((af & ~bf).sum()),
                                    "b_only": int((~af & bf).sum()), "both": int((af & bf).sum())},
-                 "degenerate": degenerate(xa, xb)}
+                 "degenerate": _degenerate_all(xa, af, xb, bf)}
     out["sign"] = sign_test(d)
     hl = hodges_lehmann(d)
     out["median_diff"] = {"value": _value(np.median(d)) if d.size else None}
