@@ -41,7 +41,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 #: third-party modules that may be imported inside a function (heavy, needed by few commands)
 LAZY = frozenset({"plotly", "dask", "distributed", "matplotlib", "gymnasium", "pyarrow",
                   "pandas", "scipy", "control", "tomli_w", "rich", "mcap", "mcap_protobuf",
-                  "foxglove_schemas_protobuf", "google"})
+                  "foxglove_schemas_protobuf", "google", "cma"})
 
 #: the package facade, whose ``__getattr__`` imports the public names on first use
 FACADE = "octopid"

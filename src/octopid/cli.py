@@ -36,6 +36,7 @@ from .commands.process import stopping as _stopping  # noqa: F401 - the same lis
 from .memory import ENV, parse_size
 from .metrics.catalogue import MAX_3D, RMS_3D, RMS_3D_AFTER_10S
 from .study.arguments import add_arguments as add_study_arguments
+from .study.arguments import add_robust_arguments as add_tune_robust_arguments
 from .study.folders import CSV_PERIOD_S, csv_every_default
 
 __all__ = ["main", "build_parser", "csv_every_default", "CSV_PERIOD_S", "Interrupted"]
@@ -255,17 +256,19 @@ def build_parser() -> argparse.ArgumentParser:
     t.add_argument("--base", default="paper", help="scenario to start from (default paper)")
     t.add_argument("--seed", type=_int_in(0, 2**32 - 1), default=1,
                    help="random seed (default 1, the seed of the shipped tuned presets)")
-    t.add_argument("--generations", type=_int_in(1, 100_000), default=25,
+    t.add_argument("--generations", type=_int_in(1, 100_000), default=None,
                    help="differential-evolution generations after the initial one (default 25)")
-    t.add_argument("--workers", type=_int_in(1, 256), default=2, help="processes (default 2)")
-    t.add_argument("--allocation", choices=("both", "clip", "prioritized"), default="both",
+    t.add_argument("--workers", type=_int_in(1, 256), default=None, help="processes (default 2)")
+    t.add_argument("--allocation", choices=("both", "clip", "prioritized"), default=None,
                    help="mixer(s) of the training flights (default both: each flight is flown "
                         "with the paper's clip and with prioritized)")
     t.add_argument("--name", default=None,
                    help="preset name (default <base>-tuned-s<seed>, or "
                         "<base>-tuned-<space>-s<seed> for the classic and structured spaces)")
     t.add_argument("--out", type=Path, default=None, metavar="FILE",
-                   help="where to write the preset (default out/tune/<name>.toml)")
+                   help="where to write the preset (default out/tune/<name>.toml); with "
+                        "--robust, the tuning folder (default out/tune/<name>)")
+    add_tune_robust_arguments(t)
     _budget_arg(t)
 
     mc = sub.add_parser(

@@ -18,7 +18,8 @@ from ..analysis.tune import SPACES, default_name, describe, to_toml
 from ..analysis.tune import tune as tune_gains
 from ..output.files import RunFolder, atomic_write, check_file_target, folder_name, write_json
 from ..scenario.core import load_scenario
-from .process import console
+from ..study.tune_command import run_tune_robust
+from .process import check_stopping, console
 
 __all__ = ["check", "tune", "reproduce"]
 
@@ -35,16 +36,35 @@ def check(args) -> int:
     return 1 if report.blocking else 0
 
 
+#: the options only --robust reads: (flag, attribute, default)
+ROBUST_ONLY: tuple[tuple[str, str, object], ...] = (
+    ("--vary", "vary", []), ("--set", "overrides", []), ("--runs", "runs", 20),
+    ("--budget", "budget", 480), ("--popsize", "popsize", 12),
+    ("--optimizer", "optimizer", "cma"), ("--sampler", "sampler", "random"),
+    ("--bounds", "bounds", []), ("--warmup", "warmup", None), ("--threads", "threads", None),
+    ("--resume", "resume", False), ("--force", "force", False))
+
+
 def tune(args) -> int:
-    """``octopid tune``: differential evolution of the gains; a preset TOML and a JSON log."""
+    """``octopid tune``: differential evolution of the gains; a preset TOML and a JSON log.
+    With ``--robust``: the robust tuning of :mod:`octopid.study.tune_command`."""
     from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
 
-    if args.space not in SPACES:
-        raise ValueError(f"--space: got {args.space!r}; expected one of {', '.join(SPACES)}")
     if args.name is not None and (not args.name.strip() or len(args.name) > 200
                                   or any(ord(c) < 32 for c in args.name)):
         raise ValueError(f"--name: got {args.name!r}; expected a name of 1-200 printable "
                          "characters")
+    if args.robust:
+        return run_tune_robust(args, console(), check_stopping)
+    for flag, value, default in ROBUST_ONLY:
+        if getattr(args, value) != default:
+            raise ValueError(f"{flag}: an option of --robust; add --robust to tune on a "
+                             "distribution of flights, or leave it out")
+    args.generations = 25 if args.generations is None else args.generations
+    args.workers = 2 if args.workers is None else args.workers
+    args.allocation = "both" if args.allocation is None else args.allocation
+    if args.space not in SPACES:
+        raise ValueError(f"--space: got {args.space!r}; expected one of {', '.join(SPACES)}")
     name = args.name or default_name(args.base, args.space, args.seed)
     out = (args.out if args.out is not None
            else Path("out") / "tune" / f"{folder_name(name)}.toml")

@@ -12,7 +12,8 @@ import argparse
 import re
 from pathlib import Path
 
-__all__ = ["add_arguments", "parse_traces", "parse_scheduler", "SAMPLERS", "DIST_HELP", "TRACE_MAX"]
+__all__ = ["add_arguments", "add_robust_arguments", "parse_traces", "parse_scheduler", "SAMPLERS",
+           "DIST_HELP", "TRACE_MAX"]
 
 SAMPLERS = ("random", "sobol", "lhs")
 
@@ -147,3 +148,33 @@ def add_arguments(p, compare: bool = False) -> None:
     p.add_argument("--out", type=Path, default=None, metavar="DIR",
                    help="output folder (default out/montecarlo-<name> or out/compare-<a>-vs-<b>)")
 
+
+def add_robust_arguments(t) -> None:
+    """The options of ``octopid tune`` that only ``--robust`` reads."""
+    g = t.add_argument_group("robust tuning (--robust)")
+    g.add_argument("--robust", action="store_true",
+                   help="tune on a distribution of flights (the --vary syntax of montecarlo) "
+                        "for the mission failure rate plus the 90 %% CVaR of the tracking "
+                        "error, with CMA-ES or differential evolution (docs/tuning.md)")
+    g.add_argument("--vary", action="append", default=[], metavar="KEY=DIST",
+                   help="a condition of the training flights, e.g. airframe.mass_kg="
+                        "uniform(7.2,9.6) (repeatable)")
+    g.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                   help="an override of every training flight (repeatable)")
+    g.add_argument("--runs", type=int, default=20, metavar="N",
+                   help="training flights each candidate flies (default 20)")
+    g.add_argument("--budget", type=int, default=480, metavar="E",
+                   help="evaluations (candidates, each on all training flights; default 480)")
+    g.add_argument("--popsize", type=int, default=12, metavar="P",
+                   help="candidates per generation (default 12)")
+    g.add_argument("--optimizer", default="cma",
+                   help="cma (CMA-ES) or de (differential evolution; default cma)")
+    g.add_argument("--sampler", default="random", help=f"{', '.join(SAMPLERS)} (default random)")
+    g.add_argument("--bounds", action="append", default=[], metavar="NAME=LO:HI",
+                   help="a searched parameter's range, linear units (repeatable)")
+    g.add_argument("--warmup", type=float, default=None, metavar="SECONDS",
+                   help="the tracking error counts from this time (default as montecarlo)")
+    g.add_argument("--threads", type=int, default=None, metavar="T",
+                   help="numba threads flying the candidates (default: one per CPU)")
+    g.add_argument("--resume", action="store_true", help="continue an interrupted tuning")
+    g.add_argument("--force", action="store_true", help="replace another tuning's folder")
