@@ -1,23 +1,21 @@
 """Several runs overlaid (e.g. paper gains against tuned gains) for x, y, z, phi, theta and
 the 3-D path: :func:`plot_comparison`.
 
-Layer: output.  Imports the plot kit (:mod:`.kit`); matplotlib.
+Layer: output.  Imports the plot kit (:mod:`.kit`); matplotlib (where a figure is drawn).
 """
 
 from __future__ import annotations
 
 from collections.abc import Mapping
+from typing import TYPE_CHECKING
 
-import matplotlib as mpl
 import numpy as np
-from matplotlib.figure import Figure
 
 from ...kernel.result import Result
 from .kit import (
     _MAX_POINTS_3D,
     _RAD2DEG,
     _REF_STYLE,
-    _STYLE,
     PlotFiles,
     _check_dpi,
     _check_formats,
@@ -33,7 +31,11 @@ from .kit import (
     _scale_limits,
     _stride,
     _Writer,
+    rc_style,
 )
+
+if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn
+    from matplotlib.figure import Figure
 
 __all__ = ["COMPARISON_NAMES", "plot_comparison"]
 
@@ -122,6 +124,8 @@ def plot_comparison(
     ValueError
         If ``results`` is empty, a format is not supported or ``dpi`` is not > 0.
     """
+    import matplotlib as mpl
+
     fmts = _check_formats(formats)
     dpi = _check_dpi(dpi)
     if not results:
@@ -147,7 +151,7 @@ def plot_comparison(
          lambda d: d.att_ref[:, 1] * _RAD2DEG),
     )
     figures: dict[str, Figure] = {}
-    with mpl.rc_context(_STYLE), _Writer(out, fmts, dpi) as writer:  # type: ignore[arg-type]
+    with mpl.rc_context(rc_style()), _Writer(out, fmts, dpi) as writer:  # type: ignore[arg-type]
         for key, title, ylabel, act, ref in series:
             fig = _new_figure(6.4, 3.6)
             ax = fig.add_subplot()

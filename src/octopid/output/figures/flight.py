@@ -5,20 +5,15 @@ The attitude and thrust figures have a second panel with the first 2 s (the pape
 are at 0.2 s and 0.6 s); the 3-D figures have equal data-per-unit scaling on the three
 axes and draw the reference last, on top of the flown path.
 
-Layer: output.  Imports the plot kit (:mod:`.kit`); matplotlib.
+Layer: output.  Imports the plot kit (:mod:`.kit`); matplotlib (where a figure is drawn).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
-import matplotlib as mpl
 import numpy as np
-from matplotlib.artist import Artist
-from matplotlib.collections import PolyCollection
-from matplotlib.figure import Figure
-from matplotlib.lines import Line2D
-from matplotlib.patches import Patch
 
 from ...kernel.result import AXES, Result
 from .kit import (
@@ -32,7 +27,6 @@ from .kit import (
     _RULE_COLORS,
     _RULE_LABELS,
     _RULE_WINDOWS,
-    _STYLE,
     PlotFiles,
     _check_dpi,
     _check_formats,
@@ -51,7 +45,12 @@ from .kit import (
     _stride,
     _Writer,
     has_expert,
+    rc_style,
 )
+
+if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn
+    from matplotlib.artist import Artist
+    from matplotlib.figure import Figure
 
 __all__ = ["FIGURE_NAMES", "figure_names", "plot_all"]
 
@@ -69,6 +68,8 @@ def figure_names(result: Result) -> tuple[str, ...]:
 # the figures
 # --------------------------------------------------------------------------------------
 def _fig_trajectory(d: _Run) -> Figure:
+    from matplotlib.lines import Line2D
+
     fig = _new_figure(6.4, 5.6)
     ax = fig.add_subplot(projection="3d")
     ax.computed_zorder = False  # draw in the order given: the reference comes last, on top
@@ -226,6 +227,10 @@ def _rule_shares(rule: np.ndarray, n_win: int) -> tuple[np.ndarray, np.ndarray]:
 
 def _fig_rules(d: _Run) -> Figure:
     """One horizontal band per axis, stacked by the share of each rule in short windows."""
+    from matplotlib.collections import PolyCollection
+    from matplotlib.lines import Line2D
+    from matplotlib.patches import Patch
+
     fig = _new_figure(6.4, 4.2)
     ax = fig.add_subplot()
     rule = np.asarray(d.r.rule)
@@ -362,12 +367,14 @@ def plot_all(result: Result, out_dir, formats=("png",), dpi: float = 150) -> Plo
     see :func:`has_expert`) and ``fig14_errors`` (position-error norm, position and
     attitude errors).
     """
+    import matplotlib as mpl
+
     fmts = _check_formats(formats)
     dpi = _check_dpi(dpi)
     out = _prepare_dir(out_dir)
     d = _Run(result)
     figures: dict[str, Figure] = {}
-    with mpl.rc_context(_STYLE), _Writer(out, fmts, dpi) as writer:  # type: ignore[arg-type]
+    with mpl.rc_context(rc_style()), _Writer(out, fmts, dpi) as writer:  # type: ignore[arg-type]
         for stem, build in _builders(result):
             figures[stem] = fig = build(d)
             writer.save(fig, stem)

@@ -18,19 +18,19 @@ import textwrap
 from collections.abc import Callable, Mapping
 from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
-from typing import cast
+from typing import TYPE_CHECKING, cast
 
-import matplotlib as mpl
 import numpy as np
 import PIL.Image
 import PIL.PngImagePlugin
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.ticker import MaxNLocator
 
 from ...kernel.result import Result
 from ...validate import real
 from ..files import atomic_write
+
+if TYPE_CHECKING:  # matplotlib is imported where a figure is drawn
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
 
 __all__ = ["FORMATS", "ZOOM_S", "PlotFiles", "has_expert", "minmax_decimate"]
 
@@ -61,29 +61,35 @@ _RULE_LABELS = (
     "5: weakest (|e| ≤ ε)",
 )
 
-_STYLE = {
-    "font.size": 9,
-    "axes.titlesize": 10,
-    "axes.labelsize": 9,
-    "legend.fontsize": 8,
-    "legend.framealpha": 0.9,
-    "xtick.labelsize": 8,
-    "ytick.labelsize": 8,
-    "axes.grid": True,
-    "grid.linestyle": ":",
-    "grid.linewidth": 0.6,
-    "grid.alpha": 0.8,
-    "lines.linewidth": 1.2,
-    "axes.prop_cycle": mpl.cycler(  # type: ignore[attr-defined]
-        color=["#0072BD", "#D95319", "#EDB120", "#7E2F8E", "#77AC30", "#4DBEEE", "#A2142F", "#555555"]
-    ),
-    "figure.constrained_layout.h_pad": 0.04,
-    "figure.constrained_layout.w_pad": 0.04,
-    "path.simplify": True,
-    "agg.path.chunksize": 10000,
-    "svg.fonttype": "none",
-    "pdf.fonttype": 42,
-}
+def rc_style() -> dict:
+    """The rc settings every figure is drawn with (``matplotlib.rc_context(rc_style())``);
+    a function, so that importing the plot kit does not import matplotlib."""
+    import matplotlib as mpl
+
+    return {
+        "font.size": 9,
+        "axes.titlesize": 10,
+        "axes.labelsize": 9,
+        "legend.fontsize": 8,
+        "legend.framealpha": 0.9,
+        "xtick.labelsize": 8,
+        "ytick.labelsize": 8,
+        "axes.grid": True,
+        "grid.linestyle": ":",
+        "grid.linewidth": 0.6,
+        "grid.alpha": 0.8,
+        "lines.linewidth": 1.2,
+        "axes.prop_cycle": mpl.cycler(  # type: ignore[attr-defined]
+            color=["#0072BD", "#D95319", "#EDB120", "#7E2F8E", "#77AC30", "#4DBEEE", "#A2142F", "#555555"]
+        ),
+        "figure.constrained_layout.h_pad": 0.04,
+        "figure.constrained_layout.w_pad": 0.04,
+        "path.simplify": True,
+        "agg.path.chunksize": 10000,
+        "svg.fonttype": "none",
+        "pdf.fonttype": 42,
+    }
+
 _PNG_KW = {"compress_level": 1}
 _METADATA = {"svg": {"Date": None}, "pdf": {"CreationDate": None}}
 
@@ -176,6 +182,9 @@ def _check_formats(formats) -> tuple[str, ...]:
 
 
 def _new_figure(w: float = 6.4, h: float = 3.6) -> Figure:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     fig = Figure(figsize=(w, h), layout="constrained")
     FigureCanvasAgg(fig)
     return fig
@@ -388,6 +397,8 @@ def _equal_3d(ax, points: list[np.ndarray], pad: float = 0.05) -> np.ndarray:
     still gets a readable box without stretching the small axis.  Returns the limits
     ``(3, 2)``.
     """
+    from matplotlib.ticker import MaxNLocator
+
     pts = [_finite_rows(np.asarray(p, dtype=float).reshape(-1, 3)) for p in points]
     pts = [p for p in pts if p.size]
     if pts:
@@ -459,6 +470,8 @@ def _write_atomic(out_dir: Path, stem: str, fmt: str, write: Callable) -> Path:
 
 
 def _encode_png(rgb: np.ndarray, dpi: float, fh) -> None:
+    import matplotlib as mpl
+
     img = PIL.Image.fromarray(rgb)  # (H, W, 3) uint8 -> RGB
     info = PIL.PngImagePlugin.PngInfo()
     info.add_text("Software", f"octopid (Matplotlib {mpl.__version__})")
@@ -485,7 +498,7 @@ class _Writer:
             if fmt == "png":
                 fig.set_dpi(self.dpi)
                 fig.canvas.draw()
-                rgb = np.array(np.asarray(cast(FigureCanvasAgg, fig.canvas).buffer_rgba())[..., :3])
+                rgb = np.array(np.asarray(cast("FigureCanvasAgg", fig.canvas).buffer_rgba())[..., :3])
                 job = self.pool.submit(
                     _write_atomic,
                     self.out_dir,
