@@ -342,3 +342,33 @@ def test_montecarlo_summary_has_the_mission():
     assert s["mission"]["failure"]["k"] == int((x > 0.5).sum())
     assert s["failure"]["k"] == 0  # kept: diverged or crashed
     assert "mission failure probability" in mc.mission_line(s["mission"])
+
+
+_SCIPY = tuple(int(v) for v in __import__("scipy").__version__.split(".")[:2])
+
+
+@pytest.mark.skipif(_SCIPY < (1, 17), reason="written from scipy 1.17's bootstrap (older "
+                    "versions take the interval with numpy's percentile)")
+@pytest.mark.parametrize("n, seed, ties", [(2, 0, False), (3, 7, False), (17, 1, True),
+                                           (64, 5, False), (257, 11, True)])
+def test_the_percentile_bootstrap_is_scipys_bit_for_bit(n, seed, ties):
+    x = np.random.default_rng(seed).lognormal(0.0, 0.7, n)
+    if ties:
+        x = np.round(x, 1)  # many equal values: the quantiles fall on ties
+    for statistic in (sst._four, sst._two):
+        lo, hi = sst.percentile_bootstrap(x, statistic, sst._rng(seed), 1000, 100, sst.CONFIDENCE)
+        ref = stats.bootstrap((x,), statistic, vectorized=True, method="percentile",
+                              n_resamples=1000, batch=100, confidence_level=sst.CONFIDENCE,
+                              rng=sst._rng(seed)).confidence_interval
+        assert lo.tobytes() == np.asarray(ref.low).tobytes()
+        assert hi.tobytes() == np.asarray(ref.high).tobytes()
+        assert np.all(lo <= hi)
+
+
+@pytest.mark.parametrize("k, n", [(0, 1), (1, 1), (0, 8), (3, 8), (8, 8), (1, 1000),
+                                  (517, 1000), (999, 1000)])
+def test_the_wilson_interval_is_scipys_bit_for_bit(k, n):
+    w = sst.wilson(k, n)
+    ref = stats.binomtest(k, n).proportion_ci(confidence_level=sst.CONFIDENCE, method="wilson")
+    assert w["ci"] == [float(ref.low), float(ref.high)]
+    assert w["ci"][0] <= k / n <= w["ci"][1]

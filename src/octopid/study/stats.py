@@ -5,6 +5,12 @@
   resamples for the four statistics, a fixed generator: the numbers are reproducible).
 * :func:`wilson`: a failure probability with its Wilson score interval
   (``scipy.stats.binomtest(...).proportion_ci(method="wilson")``).
+
+The bootstrap and the Wilson interval are scipy's computations written out here
+(:func:`percentile_bootstrap`, :func:`wilson`), step for step, so that a study's summary
+does not import ``scipy.stats`` (0.65-1.1 s of a 3.5 s ``octopid montecarlo``);
+``tests/test_study_stats.py`` checks them against scipy bit for bit.  The paired tests
+(Wilcoxon, the sign test, the normal quantile) import ``scipy.stats`` when called.
 * :func:`paired`: the per-flight differences ``b - a`` of a metric between two arms flown
   with common random numbers: mean and median with bootstrap intervals and the Wilcoxon
   signed-rank test (``scipy.stats.wilcoxon``).
@@ -18,7 +24,6 @@ import math
 from typing import TypedDict
 
 import numpy as np
-from scipy import stats
 
 __all__ = ["describe", "wilson", "paired", "win_rate", "degenerate", "hodges_lehmann", "sign_test",
            "ranked_failures", "paired_all", "tails", "holm", "reading", "BOOTSTRAP",
@@ -66,19 +71,50 @@ def _rng(seed):
     return np.random.default_rng(np.random.SeedSequence(int(seed)))
 
 
+def percentile_bootstrap(x, statistic, rng, n_resamples: int, batch: int,
+                         confidence: float) -> tuple[np.ndarray, np.ndarray]:
+    """The two-sided percentile bootstrap interval (low, high) of ``statistic`` of the 1-D
+    sample ``x``: ``scipy.stats.bootstrap((x,), statistic, vectorized=True,
+    method="percentile", n_resamples=..., batch=..., confidence_level=..., rng=rng)``
+    (scipy 1.17) without importing ``scipy.stats``, the same steps in the same order.
+
+    ``n_resamples`` resamples of ``x`` drawn ``batch`` at a time as
+    ``rng.integers(0, n, (batch, n))``; ``statistic(resamples, axis=-1)``; the interval is
+    the ``alpha``, ``1 - alpha`` quantiles (``alpha = (1 - confidence) / 2``) of the
+    bootstrap distribution by Hyndman and Fan's linear estimator (``scipy.stats.quantile``,
+    ``method="linear"``: ``j + 1 = floor(p n + 1 - p)``, interpolation weight its
+    fractional part).
+    """
+    n = x.shape[-1]
+    theta = []
+    for k in range(0, n_resamples, batch):
+        i = rng.integers(0, n, (min(batch, n_resamples - k), n), dtype="int64")
+        theta.append(statistic(x[..., i], axis=-1))
+    y = np.sort(np.concatenate(theta, axis=-1), axis=-1)
+    alpha = np.asarray((1 - confidence) / 2, dtype=y.dtype)
+    p = np.broadcast_to(np.stack((alpha, 1 - alpha), axis=-1), y.shape[:-1] + (2,))
+    m = np.asarray(y.shape[-1], dtype=y.dtype)
+    jg = p * m + (1 - p)
+    jp1 = jg // 1
+    j = jp1 - 1
+    g = jg % 1
+    g[j < 0] = 0
+    j = np.clip(j, 0.0, m - 1)
+    jp1 = np.clip(jp1, 0.0, m - 1)
+    ci = ((1 - g) * np.take_along_axis(y, j.astype(np.int64), axis=-1)
+          + g * np.take_along_axis(y, jp1.astype(np.int64), axis=-1))
+    ci[np.isnan(y).any(axis=-1)] = np.nan  # scipy's nan_policy="propagate"
+    return ci[..., 0], ci[..., 1]
+
+
 def _bootstrap(x, statistic, seed):
     """(point estimates, low, high) of a vector-valued statistic of the sample ``x``."""
     point = statistic(x)
     if x.size < 2 or np.all(x == x[0]):
         return point, point.copy(), point.copy()
-    kw = dict(statistic=statistic, vectorized=True, method=BOOTSTRAP["method"],
-              n_resamples=BOOTSTRAP["n_resamples"], confidence_level=CONFIDENCE, batch=100)
-    try:
-        res = stats.bootstrap((x,), rng=_rng(seed), **kw)
-    except TypeError:  # scipy < 1.15 names the generator random_state
-        res = stats.bootstrap((x,), random_state=_rng(seed), **kw)
-    ci = res.confidence_interval
-    return point, np.asarray(ci.low), np.asarray(ci.high)
+    lo, hi = percentile_bootstrap(x, statistic, _rng(seed), BOOTSTRAP["n_resamples"], 100,
+                                  CONFIDENCE)
+    return point, lo, hi
 
 
 def _value(v) -> float | None:
@@ -106,10 +142,19 @@ def wilson(k: int, n: int) -> dict:
     """Probability ``k / n`` with its Wilson score interval at :data:`CONFIDENCE`."""
     if n == 0:
         return {"k": 0, "n": 0, "p": None, "ci": [None, None], "method": "Wilson"}
-    ci = stats.binomtest(int(k), int(n)).proportion_ci(confidence_level=CONFIDENCE,
-                                                       method="wilson")
-    return {"k": int(k), "n": int(n), "p": k / n, "ci": [float(ci.low), float(ci.high)],
-            "method": "Wilson"}
+    from scipy.special import ndtri  # 0.1 s, not scipy.stats' 0.65-1.1 s
+
+    # scipy.stats.binomtest(k, n).proportion_ci(method="wilson") (scipy 1.17), written
+    # out: Newcombe (1998), method 3, the score interval without continuity correction
+    kk, nn = int(k), int(n)
+    p = kk / nn
+    z = ndtri(0.5 + 0.5 * CONFIDENCE)
+    denom = 2 * (nn + z**2)
+    center = (2 * nn * p + z**2) / denom
+    delta = z / denom * math.sqrt(4 * nn * p * (1 - p) + z**2)
+    lo = 0.0 if kk == 0 else center - delta
+    hi = 1.0 if kk == nn else center + delta
+    return {"k": kk, "n": nn, "p": k / n, "ci": [float(lo), float(hi)], "method": "Wilson"}
 
 
 def paired(a, b, seed: int = 0) -> dict:
@@ -120,6 +165,8 @@ def paired(a, b, seed: int = 0) -> dict:
     dropped, scipy's default): ``wilcoxon_statistic``, ``wilcoxon_p``.  ``degenerate`` says
     why there is nothing to test (:func:`degenerate`; then no p-value and no interval).
     """
+    from scipy import stats
+
     a = np.asarray(a, dtype=float)
     b = np.asarray(b, dtype=float)
     ok = np.isfinite(a) & np.isfinite(b)
@@ -230,6 +277,8 @@ def hodges_lehmann(d, confidence: float = CONFIDENCE) -> dict:
     averages ``(d_i + d_j) / 2``, ``i <= j``) with its distribution-free interval: the
     ``k``-th smallest and largest Walsh averages, ``k`` from the Wilcoxon signed-rank
     statistic's normal approximation ``n(n+1)/4 - z sqrt(n(n+1)(2n+1)/24)`` (at least 1)."""
+    from scipy import stats
+
     d = np.sort(np.asarray(d, dtype=float))
     n = d.size
     if n == 0:
@@ -247,6 +296,8 @@ def hodges_lehmann(d, confidence: float = CONFIDENCE) -> dict:
 def sign_test(d) -> dict:
     """The two-sided exact sign test of the paired differences ``d`` (zeros dropped):
     ``b_worse`` (d > 0), ``b_better`` (d < 0), ``ties`` and ``p``."""
+    from scipy import stats
+
     d = np.asarray(d, dtype=float)
     pos, neg = int((d > 0).sum()), int((d < 0).sum())
     p = float(stats.binomtest(pos, pos + neg).pvalue) if pos + neg else None
@@ -277,6 +328,8 @@ def paired_all(a, a_failed, b, b_failed, seed: int = 0) -> dict:
     (:func:`tails`).  Differences that involve a failure are in penalty units: a
     value or bound beyond the completed range (``|x| > max - min``) means "set by
     failures" (``*_by_failures``)."""
+    from scipy import stats
+
     af = np.asarray(a_failed, dtype=bool)
     bf = np.asarray(b_failed, dtype=bool)
     xa, xb, penalty = ranked_failures(a, af, b, bf)
