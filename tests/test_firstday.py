@@ -104,6 +104,42 @@ def test_strict_refuses_and_fail_on_divergence_keeps_its_meaning(tmp_path):
     assert p.returncode == 0 and p.stderr == "", p.stderr
 
 
+def test_the_preflight_findings_are_remembered_per_scenario(tmp_path, monkeypatch):
+    from octopid.analysis.check import blocking_findings, remembered
+
+    monkeypatch.setattr(remembered, "configure", lambda: str(tmp_path))
+    calls = []
+
+    def compute(sc):
+        calls.append(sc.name)
+        return blocking_findings(sc)
+
+    sc = octopid.load_scenario("paper")
+    want = [(f.topic, f.message) for f in blocking_findings(sc)]
+    assert want  # paper's navigation loops are unstable near hover
+    assert remembered.remembered_blocking(sc, compute) == want and len(calls) == 1
+    assert remembered.remembered_blocking(sc, compute) == want and len(calls) == 1  # read back
+    (path,) = (tmp_path / "preflight").glob("*.json")
+    assert path.name == f"{remembered.preflight_key(sc)}.json"
+    # another scenario has its own key (and here no finding)
+    other = octopid.load_scenario("paper-tuned")
+    assert remembered.preflight_key(other) != remembered.preflight_key(sc)
+    assert remembered.remembered_blocking(other, compute) == [] and len(calls) == 2
+    # a damaged file is computed again and rewritten
+    for junk in ("{", '[["only a topic"]]', "[[1, 2]]"):
+        path.write_text(junk)
+        assert remembered.remembered_blocking(sc, compute) == want
+        assert json.loads(path.read_text()) == [list(f) for f in want]
+    assert len(calls) == 5
+    # a folder that cannot be written: the findings all the same, nothing left behind
+    blocked = tmp_path / "file"
+    blocked.write_text("")
+    monkeypatch.setattr(remembered, "configure", lambda: str(blocked))
+    assert remembered.remembered_blocking(sc, compute) == want
+    monkeypatch.setattr(remembered, "configure", lambda: None)  # no cache at all
+    assert remembered.remembered_blocking(sc, compute) == want and len(calls) == 7
+
+
 # --------------------------------------------------------------------------------------------
 # item 6: the terminal
 # --------------------------------------------------------------------------------------------

@@ -61,6 +61,7 @@ from .linear import (
     double_integrator,
     pid_controller,
 )
+from .remembered import remembered_blocking
 from .table import SEVERITIES, CheckReport, Finding, render
 from .vehicle import model_differences, model_vehicle, plant_vehicle
 
@@ -161,14 +162,16 @@ def preflight(scenario, strict: bool = False) -> list[str]:
     stderr per blocking finding (thrust below weight, a loop unstable at this ts, ...); the
     flight still runs, it may be the point of the experiment.  With ``strict``
     (``--strict``) a ValueError instead (one line, exit 2, before any file is written).
-    Returns the lines printed."""
-    found = blocking_findings(scenario)
+    Returns the lines printed.  The findings of a scenario run before on this machine (the
+    same sources and libraries) are read back (:mod:`.remembered`), not computed again."""
+    found = remembered_blocking(scenario, blocking_findings)
     if found and strict:
         raise ValueError(
             f"--strict: octopid check finds {len(found)} blocking finding(s) in "
-            f"{scenario.name!r} ({', '.join(f.topic for f in found)}); expected none (run "
+            f"{scenario.name!r} ({', '.join(topic for topic, _ in found)}); expected none (run "
             "'octopid check' for the reasons, or fly without --strict)")
-    lines = [f"octopid: warning: check: {f.topic}: {' '.join(f.message.split())}" for f in found]
+    lines = [f"octopid: warning: check: {topic}: {' '.join(message.split())}"
+             for topic, message in found]
     if lines:
         sys.stderr.write("".join(line + "\n" for line in lines))
         sys.stderr.flush()

@@ -23,7 +23,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import linprog
 
 from ...vehicle.airframe import RPM_TO_RAD_S
 from ...vehicle.allocation import allocate_detailed, mixer_matrix
@@ -47,6 +46,8 @@ def _rotor_bounds(af, failed):
 
 def _lp_extreme(C, row, sign, fixed_rows, fixed_vals, bounds, scale):
     """max sign * (C[row] U) s.t. C[fixed_rows] U = fixed_vals, U/scale in bounds."""
+    from scipy.optimize import linprog
+
     Cs = C * scale
     res = linprog(-sign * Cs[row], A_eq=Cs[fixed_rows], b_eq=fixed_vals, bounds=bounds,
                   method="highs")

@@ -44,14 +44,16 @@ from __future__ import annotations
 import math
 import warnings
 from functools import lru_cache
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import control
 import numpy as np
 
 from ...control.lqr import check_findings
 from ...control.px4_params import rate_loop_findings
 from .table import Finding, _fmt_ts
+
+if TYPE_CHECKING:  # python-control (3 s to import: scipy.signal, matplotlib) is imported
+    import control  # by the functions that build or analyse a loop
 
 __all__ = ["NEAR_EQUILIBRIUM", "analyse_loop", "controller_regimes", "double_integrator",
            "pid_controller"]
@@ -131,6 +133,8 @@ def pid_controller(kp, ki, kd, ts, gain=1.0, incremental=False) -> control.State
     control.StateSpace
         Discrete (``dt = ts``), input ``e``, output ``u``.
     """
+    import control
+
     a, b, c = [], [], []
     if kd:
         a.append(0.0)
@@ -158,6 +162,8 @@ def pid_controller(kp, ki, kd, ts, gain=1.0, incremental=False) -> control.State
 
 def _continuous_chain(b, lag_s):
     """Continuous ``b / s^2`` (input -> position), optionally behind ``1 / (lag_s s + 1)``."""
+    import control
+
     if lag_s > 0.0:
         A = [[0.0, 1.0, 0.0], [0.0, 0.0, b], [0.0, 0.0, -1.0 / lag_s]]
         return control.ss(A, [[0.0], [0.0], [1.0 / lag_s]], [[1.0, 0.0, 0.0]], [[0.0]])
@@ -166,6 +172,8 @@ def _continuous_chain(b, lag_s):
 
 @lru_cache(maxsize=512)
 def _zoh_chain(b, lag_s, ts):
+    import control
+
     return control.c2d(_continuous_chain(b, lag_s), ts, "zoh")
 
 
@@ -188,6 +196,8 @@ def double_integrator(b, ts, lag_s=0.0) -> control.StateSpace:
 def _zoh_nav(b_att, g, lag_s, ts):
     """ZOH discretisation of moment -> (attitude angle, position): ``a'' = b tau``,
     ``x'' = g a`` (2 outputs)."""
+    import control
+
     if lag_s > 0.0:
         A = np.zeros((5, 5))
         A[0, 1] = 1.0
@@ -212,6 +222,8 @@ def _zoh_nav(b_att, g, lag_s, ts):
 
 def _wplane(L: control.StateSpace) -> control.StateSpace | None:
     """Continuous system ``Lw(w) = L((1 + w T/2) / (1 - w T/2))`` (exact bilinear image)."""
+    import control
+
     T = L.dt
     A, B, C, D = (np.asarray(m, dtype=float) for m in (L.A, L.B, L.C, L.D))
     n = A.shape[0]
@@ -230,6 +242,8 @@ def _margins(L: control.StateSpace) -> dict:
     margin closest to 0 deg; ``gm_up_db`` / ``gm_low_db`` are the nearest gain margins
     above / below 1 (how much the loop gain may grow / shrink before stability changes).
     """
+    import control
+
     T = L.dt
     out = {"gm_db": math.inf, "gm_up_db": math.inf, "gm_low_db": -math.inf,
            "pm_deg": math.inf, "wpc_rad_s": math.nan, "wgc_rad_s": math.nan}
@@ -281,6 +295,8 @@ def analyse_loop(controller: control.StateSpace, plant: control.StateSpace) -> d
         changes stability), ``gm_up_db`` / ``gm_low_db`` (nearest crossing above / below 1),
         ``pm_deg``, ``wpc_rad_s``, ``wgc_rad_s``.
     """
+    import control
+
     ts = plant.dt
     L = control.series(controller, plant)
     cl = control.feedback(L, 1)
@@ -348,6 +364,8 @@ def _analyse_single(pid, regime, b, lag_s, ts):
 
 @lru_cache(maxsize=4096)
 def _analyse_nav(pid, regime, att_pid, att_regime, b_att, g, lag_s, ts):
+    import control
+
     kp, ki, kd = pid
     _name, gain, inc = regime
     if gain == 0.0 or att_regime[1] == 0.0:
