@@ -182,6 +182,43 @@ def test_run_no_plots_and_csv_every(tmp_path):
     assert "3 files in" in p.stdout
 
 
+def test_plot_after_no_plots_draws_the_figures_of_a_run_with_figures(tmp_path):
+    args = ("paper", "--set", "timing.duration_s=1", "--set", "ground.enabled=false")
+    p = octopid_cli("run", *args, "--out", tmp_path / "with", cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    p = octopid_cli("run", *args, "--no-plots", "--out", tmp_path / "later", cwd=tmp_path)
+    assert p.returncode == 0 and listing(tmp_path / "later") == DATA_FILES, p.stderr
+    p = octopid_cli("plot", tmp_path / "later", cwd=tmp_path)
+    assert p.returncode == 0 and "12 figures in" in p.stdout, p.stderr
+    assert listing(tmp_path / "later") == listing(tmp_path / "with")
+    for name in listing(tmp_path / "with"):  # the same files, byte for byte
+        assert (tmp_path / "later" / name).read_bytes() == (tmp_path / "with" / name).read_bytes(), name
+    assert_no_leftovers(tmp_path / "later")
+
+
+def test_plot_refuses_what_is_not_a_run_folder(tmp_path):
+    (tmp_path / "empty").mkdir()
+    for where, needle in ((tmp_path / "empty", "has no timeseries.csv, metrics.json, "
+                           "scenario.toml; expected the output folder of 'octopid run'"),
+                          (tmp_path / "nowhere", "no such folder")):
+        p = octopid_cli("plot", where, cwd=tmp_path)
+        assert p.returncode == 2 and len(p.stderr.splitlines()) == 1, p.stderr
+        assert p.stderr.startswith("octopid: error: ") and needle in p.stderr, p.stderr
+        no_traceback(p)
+    # a run folder whose metrics.json is not its scenario's flight: refused, nothing drawn
+    out = tmp_path / "o"
+    p = octopid_cli("run", "hover", "--set", "timing.duration_s=1", "--no-plots", "--out", out,
+                    cwd=tmp_path)
+    assert p.returncode == 0, p.stderr
+    m = json.loads((out / "metrics.json").read_text())
+    m["axes"]["z"]["rmse"] = 1.0
+    (out / "metrics.json").write_text(json.dumps(m))
+    p = octopid_cli("plot", out, "--format", "svg", cwd=tmp_path)
+    assert p.returncode == 2 and len(p.stderr.splitlines()) == 1, p.stderr
+    assert "gives other metrics" in p.stderr, p.stderr
+    assert listing(out) == DATA_FILES
+
+
 def test_run_svg_and_pdf(tmp_path):
     out = tmp_path / "o"
     p = octopid_cli("run", "hover", "--set", "timing.duration_s=1", "--format", "svg,pdf",

@@ -46,6 +46,7 @@ EXIT_INTERNAL = 70  # EX_SOFTWARE: a bug in octopid, not in the input
 
 #: the module of each command's body (imported when the command runs)
 COMMAND_MODULES = {"run": "octopid.commands.run", "report": "octopid.commands.run",
+                   "plot": "octopid.commands.plot",
                    "presets": "octopid.commands.presets", "check": "octopid.commands.analysis",
                    "tune": "octopid.commands.analysis", "reproduce": "octopid.commands.analysis",
                    "montecarlo": "octopid.study.command", "compare": "octopid.study.command"}
@@ -96,6 +97,15 @@ def _formats(text):
             f"got {text!r}; expected a comma-separated list of {', '.join(known)}"
         )
     return fmts
+
+
+def _figure_formats(text):
+    fmts = tuple(f.strip().lower() for f in text.split(",") if f.strip())
+    bad = [f for f in fmts if f not in ("png", "svg", "pdf")]
+    if bad or not fmts:
+        raise argparse.ArgumentTypeError(f"got {text!r}; expected a comma-separated list of "
+                                         "png, svg, pdf")
+    return tuple(dict.fromkeys(fmts))
 
 
 def _int_in(lo, hi):
@@ -199,6 +209,20 @@ def build_parser() -> argparse.ArgumentParser:
     rv.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="output folder of 'octopid run'")
     rv.add_argument("--out", type=Path, default=None, metavar="FILE",
                     help="the page to write (default RUN_DIR/report.html)")
+
+    pl = sub.add_parser(
+        "plot",
+        help="draw the figures of a run folder (one written with 'octopid run --no-plots')",
+        description=(
+            "Draw into an 'octopid run' output folder the figures 'octopid run' draws: the "
+            "folder's scenario.toml is flown again (the same flight bit for bit; checked "
+            "against its metrics.json) and its figures are written beside the data, the "
+            "same files as those of a run with figures."
+        ),
+    )
+    pl.add_argument("run_dir", type=Path, metavar="RUN_DIR", help="output folder of 'octopid run'")
+    pl.add_argument("--format", dest="formats", type=_figure_formats, default=("png",),
+                    metavar="FMT[,FMT]", help="figure formats: png, svg, pdf (default png)")
 
     sub.add_parser("presets", help="list the scenario presets",
                    description="List the scenario presets shipped with octopid.")
@@ -365,6 +389,10 @@ def _cmd_run(args) -> int:
     return 0
 
 
+def _cmd_plot(args) -> int:
+    return _command("plot").plot(args)
+
+
 def _cmd_presets(args) -> int:
     return _command("presets").presets(args)
 
@@ -393,9 +421,9 @@ def _cmd_compare(args) -> int:
     return _command("compare").run_compare(args, _console(), check_stopping)
 
 
-COMMANDS = {"run": _cmd_run, "presets": _cmd_presets, "check": _cmd_check, "tune": _cmd_tune,
-            "reproduce": _cmd_reproduce, "report": _cmd_report, "montecarlo": _cmd_montecarlo,
-            "compare": _cmd_compare}
+COMMANDS = {"run": _cmd_run, "plot": _cmd_plot, "presets": _cmd_presets, "check": _cmd_check,
+            "tune": _cmd_tune, "reproduce": _cmd_reproduce, "report": _cmd_report,
+            "montecarlo": _cmd_montecarlo, "compare": _cmd_compare}
 
 
 def main(argv=None) -> int:

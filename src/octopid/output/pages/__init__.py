@@ -13,6 +13,7 @@ from .flight import (
     flight_from_result,
     flight_from_run_dir,
     load_flight,
+    read_run_dir,
     result_columns,
 )
 from .kit import PAGE_POINTS, Chart, Section, Table, study_page, verdict_cell
@@ -21,4 +22,4 @@ from .review import flight_page
 
 __all__ = ["PAGE_POINTS", "FRAMES", "OPTIONAL_SERIES", "Flight", "Table", "Chart", "Section",
            "flight_page", "load_flight", "flight_from_result", "flight_from_run_dir",
-           "result_columns", "study_page", "verdict_cell"]
+           "read_run_dir", "result_columns", "study_page", "verdict_cell"]

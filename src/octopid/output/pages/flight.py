@@ -30,7 +30,7 @@ from ...vehicle.dynamics import STATE_NAMES
 from ..files import estimate_columns, innovation_columns
 
 __all__ = ["OPTIONAL_SERIES", "REQUIRED_COLUMNS", "STATE_COLUMNS", "Flight", "flight_from_result",
-           "flight_from_run_dir", "load_flight", "result_columns"]
+           "flight_from_run_dir", "load_flight", "result_columns", "read_run_dir"]
 
 _RAD_S_TO_RPM = 60.0 / (2.0 * math.pi)
 _STATE_UNITS = {"x": "m", "y": "m", "z": "m", "vx": "m_s", "vy": "m_s", "vz": "m_s",
@@ -439,6 +439,53 @@ def _no_constant(name):
     raise ValueError(f"{name} is not a JSON number")
 
 
+def read_run_dir(run_dir) -> tuple[Any, dict]:
+    """The resolved scenario and the metrics of the output folder of ``octopid run`` (its
+    ``scenario.toml`` and ``metrics.json``, each read only as a regular file inside the
+    folder and validated as :func:`flight_from_run_dir` does): what ``octopid plot`` flies
+    again and checks the flight against.
+
+    Raises
+    ------
+    ValueError
+        One line naming the folder or the file: no such folder, not a run folder (one of
+        :data:`RUN_FILES` missing), or a file that is a link, unreadable or not what
+        ``octopid run`` writes.
+    """
+    d = Path(run_dir)
+    _check_run_dir(d)
+    metrics = _read_metrics(d)
+    return resolved_scenario(_read_text(d, "scenario.toml"), str(d / "scenario.toml")), metrics
+
+
+def _check_run_dir(d: Path) -> None:
+    if not d.exists():
+        raise ValueError(f"{str(d)!r}: no such folder; expected the output folder of 'octopid run'")
+    if not d.is_dir():
+        raise ValueError(f"{str(d)!r}: not a folder; expected the output folder of 'octopid run'")
+    missing = [f for f in RUN_FILES if not os.path.lexists(d / f)]
+    if missing:
+        raise ValueError(f"{str(d)!r} has no {', '.join(missing)}; expected the output folder of "
+                         "'octopid run'")
+
+
+def _read_metrics(d: Path) -> dict:
+    """``d / metrics.json``, validated (:func:`_check_metrics`)."""
+    mpath = d / "metrics.json"
+    try:
+        metrics = json.loads(_read_text(d, "metrics.json"), parse_constant=_no_constant)
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{str(mpath)!r}: not JSON ({exc.msg}, line {exc.lineno})") from None
+    except ValueError as exc:
+        if str(exc).startswith(repr(str(mpath))):
+            raise
+        raise ValueError(f"{str(mpath)!r}: not JSON ({exc})") from None
+    except RecursionError:
+        raise ValueError(f"{str(mpath)!r}: nested too deeply; expected the metrics.json of "
+                         "'octopid run'") from None
+    return _check_metrics(metrics, mpath)
+
+
 def flight_from_run_dir(run_dir) -> Flight:
     """A :class:`Flight` from the output folder of ``octopid run``.
 
@@ -456,28 +503,9 @@ def flight_from_run_dir(run_dir) -> Flight:
         is a link, unreadable or not what ``octopid run`` writes.
     """
     d = Path(run_dir)
-    if not d.exists():
-        raise ValueError(f"{str(d)!r}: no such folder; expected the output folder of 'octopid run'")
-    if not d.is_dir():
-        raise ValueError(f"{str(d)!r}: not a folder; expected the output folder of 'octopid run'")
-    missing = [f for f in RUN_FILES if not os.path.lexists(d / f)]
-    if missing:
-        raise ValueError(f"{str(d)!r} has no {', '.join(missing)}; expected the output folder of "
-                         "'octopid run'")
+    _check_run_dir(d)
     cols = _read_csv(d)
-    mpath = d / "metrics.json"
-    try:
-        metrics = json.loads(_read_text(d, "metrics.json"), parse_constant=_no_constant)
-    except json.JSONDecodeError as exc:
-        raise ValueError(f"{str(mpath)!r}: not JSON ({exc.msg}, line {exc.lineno})") from None
-    except ValueError as exc:
-        if str(exc).startswith(repr(str(mpath))):
-            raise
-        raise ValueError(f"{str(mpath)!r}: not JSON ({exc})") from None
-    except RecursionError:
-        raise ValueError(f"{str(mpath)!r}: nested too deeply; expected the metrics.json of "
-                         "'octopid run'") from None
-    metrics = _check_metrics(metrics, mpath)
+    metrics = _read_metrics(d)
     text = _read_text(d, "scenario.toml")
     sc = resolved_scenario(text, str(d / "scenario.toml"))  # ScenarioError: one line
     absent = [c for c in REQUIRED_COLUMNS if c not in cols]
