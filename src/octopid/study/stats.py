@@ -304,7 +304,9 @@ def paired_all(a, a_failed, b, b_failed, seed: int = 0) -> dict:
     hl = hodges_lehmann(d)
     out["median_diff"] = {"value": _value(np.median(d)) if d.size else None}
     out["hodges_lehmann"] = hl
-    span = penalty - 1.0 - (float(min(xa.min(), xb.min())) if d.size else 0.0)
+    # the completed range max - min (P = max + (max - min) + 1, min the smallest value)
+    span = (penalty - 1.0 - (float(min(xa.min(), xb.min())) if d.size else 0.0)) / 2.0
+    out["completed_span"] = _value(span)  # |b - a| of two completed flights is at most this
     out["hodges_lehmann"]["by_failures"] = bool(
         d.size and any(v is not None and abs(v) > span for v in (hl["value"], *hl["ci"])))
     if out["degenerate"] is None and np.any(d != 0):
