@@ -27,6 +27,7 @@ import os
 import shutil
 import subprocess
 import sys
+import textwrap
 import time
 import tomllib
 from pathlib import Path
@@ -250,28 +251,39 @@ def _num(v, scale: float, span) -> str:
     return f"{scale * v:+.1f}" if scale != 1.0 else f"{v:+.2f}"
 
 
-def _diff(d: dict, scale: float, span=None) -> str:
+def _diff(d: dict, scale: float, span=None, unit: str = "") -> str:
+    """``value [low, high]`` with the unit after the numbers; one arm's failures alone when
+    they set the value and both bounds."""
     v, (lo, hi) = d.get("value"), d.get("ci", (None, None))
     if v is None:
         return "n/a"
+    u = f" {unit}" if unit else ""
     if lo is None or hi is None:
-        return _num(v, scale, span)
-    return f"{_num(v, scale, span)} [{_num(lo, scale, span)}, {_num(hi, scale, span)}]"
+        out = _num(v, scale, span)
+        return out if out.endswith("failures") else out + u
+    cells = [_num(x, scale, span) for x in (v, lo, hi)]
+    if len(set(cells)) == 1 and cells[0].endswith("failures"):
+        return f"set by {cells[0]}"
+    return f"{cells[0]} [{cells[1]}, {cells[2]}]" + ("" if all(
+        c.endswith("failures") for c in cells) else u)
 
 
-def _tail_diff(t: dict, scale: float) -> str:
+def _tail_diff(t: dict, scale: float, unit: str = "") -> str:
     """``b - a`` of a quantile: when one arm's quantile is a failed flight the difference
     is that arm's failures (its interval may still be numbers)."""
     d = t["diff"]
     if d.get("value") is None and t["a_failed"] != t["b_failed"]:
         who = "+failures" if t["b_failed"] else "-failures"
         lo, hi = d["ci"]
+        if lo == hi == who:
+            return f"set by {_num(who, scale, None)}"
         inner = "" if lo is None or hi is None else \
             f" [{_num(lo, scale, None)}, {_num(hi, scale, None)}]"
-        return _num(who, scale, None) + inner
+        return _num(who, scale, None) + inner + (f" {unit}" if unit and inner and not all(
+            isinstance(x, str) for x in (lo, hi)) else "")
     if t["a_failed"] and t["b_failed"]:
         return "both failures"
-    return _diff(d, scale)
+    return _diff(d, scale, unit=unit)
 
 
 def _level(v, failed: bool, scale: float) -> str:
@@ -335,10 +347,20 @@ def tracking_reading(summary: dict, p_adj, m: int, alpha: float = ALPHA) -> str:
     known = lo is not None and hi is not None
     side = _excludes(lo, hi) if known else 0
     sig = p_adj is not None and p_adj < alpha
-    est = (f"Hodges-Lehmann median difference b - a {_diff(hl, 1e3, span)} mm, Wilcoxon p = "
+    est = (f"Hodges-Lehmann median difference b - a {_diff(hl, 1e3, span, 'mm')}, Wilcoxon p = "
            f"{_p(d['wilcoxon_p'])}, Holm-adjusted over the {m} tests {_p(p_adj)}")
     better = "b" if side < 0 else "a"
-    if sig and side:
+    sg = d["sign"]
+    if known and lo == 0 and hi == 0:  # most pairs tie (both failed, or equal)
+        both = d.get("failure_pairs", {}).get("both")
+        test = "rejects" if sig else "does not reject"
+        words = [f"over every flight the typical pair ties: the Hodges-Lehmann median difference "
+                 f"and its interval are 0 ({sg['ties']} of {d['n']} pairs tied"
+                 + ("" if both is None else f", {both} of them failures in both arms")
+                 + f"); the Wilcoxon test, which drops tied pairs, {test} on the other "
+                 f"{d['n'] - sg['ties']} (p = {_p(d['wilcoxon_p'])}, Holm-adjusted over the {m} "
+                 f"tests {_p(p_adj)})"]
+    elif sig and side:
         words = [f"over every flight (a mission failure ranked worse than any completed one) "
                  f"the RMS error differs significantly: {better} tracks better on the typical "
                  f"flight ({est})"]
@@ -354,7 +376,6 @@ def tracking_reading(summary: dict, p_adj, m: int, alpha: float = ALPHA) -> str:
                  f"difference's interval contains 0 ({est}): the measures disagree"]
     else:
         words = [f"over every flight: no interval ({est})"]
-    sg = d["sign"]
     sign = (f"the sign test counts b better on {sg['b_better']} flights, worse on "
             f"{sg['b_worse']}, tied on {sg['ties']} (p = {_p(sg['p'])}, unadjusted)")
     if side and sg["b_better"] != sg["b_worse"] and (sg["b_worse"] > sg["b_better"]) != (side > 0):
@@ -368,7 +389,7 @@ def tracking_reading(summary: dict, p_adj, m: int, alpha: float = ALPHA) -> str:
             words.append(f"the {q[1:]} % quantile of the RMS error is worse in {arm} (a "
                          f"{_level(t['a'], t['a_failed'], 1e3)}, b "
                          f"{_level(t['b'], t['b_failed'], 1e3)} mm; b - a "
-                         f"{_tail_diff(t, 1e3)} mm)")
+                         f"{_tail_diff(t, 1e3, 'mm')})")
     return "; ".join(words)
 
 
@@ -399,10 +420,11 @@ def _tables(st: dict, summary: dict, adjusted: dict) -> list[str]:
         f"| mission failure (Wilson 95 %) | {_pct(a['failure'])} | {_pct(b['failure'])} |",
         f"| diverged or crashed (Wilson 95 %) | {_pct(a['diverged_or_crashed'])} | "
         f"{_pct(b['diverged_or_crashed'])} |",
-        "| failed by: diverged or crashed / max error / RMS error / tilt | "
-        + " | ".join(" / ".join(str(lim[k][i]) for k in ("diverged", "max_error_m",
-                                                         "rms_error_m", "max_tilt_deg"))
-                     for i in (0, 1)) + " |",
+        "| failed flights: diverged / crashed / max error / RMS error / tilt beyond the limit | "
+        + " | ".join(" / ".join([str(arm["outcomes"]["diverged"]), str(arm["outcomes"]["crashed"])]
+                                + [str(lim[k][i]) for k in ("max_error_m", "rms_error_m",
+                                                            "max_tilt_deg")])
+                     for i, arm in enumerate((a, b))) + " |",
         f"| wins on the RMS error (a completed flight beats a failed one) | "
         f"{100 * w['a_wins']:.1f} % | {100 * w['b_wins']:.1f} % |",
         "",
@@ -465,7 +487,8 @@ def _tables(st: dict, summary: dict, adjusted: dict) -> list[str]:
         + " |",
         "",
         f"Over the {m['n']} flights both completed, b - a: mean {_diff(m['diff_mean'], 1e3)} mm, "
-        f"median {_diff(m['diff_median'], 1e3)} mm (bootstrap 95 %).",
+        f"median {_diff(m['diff_median'], 1e3)} mm (bootstrap 95 %)." if m["n"] else
+        "No flight completed in both arms.",
     ]
     return rows
 
@@ -477,7 +500,9 @@ def section(st: dict, argv: list[str], summary: dict, adjusted: dict, m: int, wa
               f"time ({load}).*")
     text = [f"## {st['title']}", "", st["what"], "", "```bash", _shell(argv), "```", "",
             *_tables(st, summary, adjusted), "", reading(summary, adjusted, m), "",
-            f"![{st['id']}](img/robustness/{st['id']}.png)", "", timing, ""]
+            f"![{st['id']}](img/robustness/{st['id']}.png)", "",
+            "*The figure: each flight both arms completed, its RMS error in a against b "
+            "(descriptive, like the secondary table).*", "", timing, ""]
     return "\n".join(text)
 
 
@@ -573,7 +598,10 @@ def main() -> None:
         wall, l0 = walls.get(st["id"], (None, ""))
         parts.append(section(st, shown, summaries[st["id"]], fam["adjusted"][st["id"]],
                              fam["m"], wall, l0))
-    DOC.write_text(head(args.runs, elapsed, len(sts), fam["m"]) + "\n".join(parts))
+    text = head(args.runs, elapsed, len(sts), fam["m"])
+    paras = [textwrap.fill(p, 92, break_on_hyphens=False) if i else p
+             for i, p in enumerate(text.split("\n\n"))]
+    DOC.write_text("\n\n".join(paras) + "\n".join(parts))
     print(f"wrote {DOC} ({elapsed:.0f} s)")
 
 

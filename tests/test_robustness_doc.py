@@ -149,3 +149,12 @@ def test_the_classic_arm_gets_the_presets_whole_world(preset):
     skip = {"gains", "controller", "name", "description", "assumptions"}
     assert {k: v for k, v in a.items() if k not in skip} == \
         {k: v for k, v in b.items() if k not in skip}
+
+
+def test_a_tied_typical_pair_is_said_as_such():
+    s = summary(hl=(0.0, [0.0, 0.0]))  # most pairs failed in both arms
+    s["all_flights"]["rms_3d_m"].update(n=200, sign={"b_worse": 0, "b_better": 12, "ties": 188,
+                                                     "p": 0.0005})
+    text = rb.tracking_reading(s, p_adj=0.004, m=14)
+    assert "the typical pair ties" in text and "188 of 200 pairs tied" in text
+    assert "significant" not in text and "does not differ" not in text
