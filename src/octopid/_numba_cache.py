@@ -35,6 +35,7 @@ import os
 import stat
 import sys
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -74,6 +75,26 @@ def _remove_entry(cache) -> None:
             pass
 
 
+#: whether an interrupt (Ctrl-C, SIGTERM) has arrived: the command line sets it
+#: (``commands.process.install_signal_handlers``), so that a cache load or save an
+#: interrupt broke (the signal lands in numba's compiler, where Python swallows it and the
+#: save fails with another error) removes the entry without reporting damage
+interrupt_pending: list[Callable[[], bool]] = [lambda: False]
+
+
+def _reraise_interrupt(exc: BaseException) -> None:
+    """Raise the Ctrl-C / SIGTERM (a ``KeyboardInterrupt``) that ``exc`` was raised while
+    handling, if any: an interrupt that lands in a cache load or save is an interrupt, not a
+    damaged entry (the entry is left alone and no warning is printed)."""
+    seen = set()
+    e: BaseException | None = exc
+    while e is not None and id(e) not in seen:
+        seen.add(id(e))
+        if isinstance(e, KeyboardInterrupt):
+            raise e
+        e = e.__cause__ or e.__context__
+
+
 def _patch(caching) -> None:
     """Make numba's per-function cache survive corrupt entries and unwritable folders."""
     Cache = caching.Cache
@@ -87,9 +108,11 @@ def _patch(caching) -> None:
         try:
             return load(self, sig, target_context)
         except Exception as exc:  # unpickling garbage raises anything
+            _reraise_interrupt(exc)
             _remove_entry(self)
-            warn("corrupt", f"unreadable numba cache entry in {self._cache_path} "
-                            f"({type(exc).__name__}); removed it, recompiling")
+            if not interrupt_pending[0]():
+                warn("corrupt", f"unreadable numba cache entry in {self._cache_path} "
+                                f"({type(exc).__name__}); removed it, recompiling")
             return None
 
     def save_overload(self, sig, data):
@@ -103,9 +126,11 @@ def _patch(caching) -> None:
             warn("save", f"cannot write the numba cache ({where}: {exc.strerror or exc}); "
                          "continuing without caching")
         except Exception as exc:  # a corrupt index met while saving
+            _reraise_interrupt(exc)
             _remove_entry(self)
-            warn("corrupt", f"unreadable numba cache entry in {self._cache_path} "
-                            f"({type(exc).__name__}); removed it")
+            if not interrupt_pending[0]():
+                warn("corrupt", f"unreadable numba cache entry in {self._cache_path} "
+                                f"({type(exc).__name__}); removed it")
         return None
 
     Cache.load_overload = load_overload

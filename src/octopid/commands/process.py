@@ -20,6 +20,8 @@ import signal
 import sys
 import time
 
+from .._numba_cache import interrupt_pending
+
 __all__ = ["Interrupted", "stopping", "CLEANUP_GRACE_S", "on_signal", "unraisable",
            "check_stopping", "install_signal_handlers", "die_with_parent", "in_child",
            "console"]
@@ -81,6 +83,7 @@ def install_signal_handlers() -> None:
     """SIGINT and SIGTERM raise :class:`Interrupted` in the main thread.  A SIGINT that was
     ignored when octopid started (a background job) stays ignored."""
     stopping.clear()  # main() may run more than once in a process
+    interrupt_pending[0] = lambda: bool(stopping)  # numba's cache: an interrupt, not damage
     if signal.getsignal(signal.SIGINT) is not signal.SIG_IGN:
         signal.signal(signal.SIGINT, on_signal)
     signal.signal(signal.SIGTERM, on_signal)
