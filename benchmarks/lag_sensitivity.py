@@ -19,7 +19,9 @@ from octopid.metrics import rms_3d_after_10s
 
 PRESETS = ("paper-tuned", "paper-tuned-ff", "paper-tuned-structured", "paper-tuned-classic",
            "paper-tuned-wind", "paper-tuned-payload", "paper-tuned-noisy", "paper-tuned-ins",
-           "paper-tuned-rtk", "paper-tuned-px4", "helix-px4", "paper-se3", "helix-lqr")
+           "paper-tuned-rtk", "paper-tuned-px4", "helix-px4", "paper-se3", "helix-lqr",
+           "paper-motors", "paper-tuned-robust", "px4-tuned-robust", "se3-tuned-robust",
+           "lqr-tuned-robust")
 LAGS_MS = (0, 20, 50, 80)
 
 

@@ -206,16 +206,16 @@ def verdict(name_a: str, name_b: str, s: dict, p_fail: float | None, p_rms: floa
         parts.append("counting every flight, the typical RMS error: the interval and the "
                      "adjusted test disagree, no reading")
     t = r["tails"]["q90"]
-    if t["diff"]["ci"][0] is not None:
+    failed = [n for n, f in ((name_a, t.get("a_failed")), (name_b, t.get("b_failed"))) if f]
+    if failed:  # a quantile on a failed flight: no interval of a difference to read
+        parts.append(f"the 90 % quantile of {' and of '.join(failed)} is a failed flight")
+    elif t["diff"]["ci"][0] is not None:
         dlo, dhi = t["diff"]["ci"]
         if dlo > 0 or dhi < 0:
             parts.append(f"the 90 % quantile is worse for {name_b if dlo > 0 else name_a} "
                          "(its bootstrap interval excludes 0)")
         else:
             parts.append("the 90 % quantiles do not differ (their interval contains 0)")
-    elif t.get("a_failed") or t.get("b_failed"):
-        failed = [n for n, f in ((name_a, t.get("a_failed")), (name_b, t.get("b_failed"))) if f]
-        parts.append(f"the 90 % quantile of {' and '.join(failed)} is a failed flight")
     return "; ".join(parts) + "."
 
 
@@ -367,8 +367,9 @@ def render(args, rows, nom, studies, adjusted, trained, wall, walls, l0) -> str:
     where = []
     for w, test in WHERE:
         out_ = test(df_px4).to_numpy()
-        where.append(f"{w}: {fa[out_].sum()} of {out_.sum()} flights against "
-                     f"{fb[out_].sum()}")
+        ka, kb = int(fa[out_].sum()), int(fb[out_].sum())
+        where.append(f"{w}: {ka} of {out_.sum()} flights against {kb}"
+                     + (" (fewer for the Expert PID)" if ka < kb else ""))
     out += ["", f"**Is the Expert PID better than PX4's cascade?** On these held-out flights, "
             f"`{a_name}` against `{px4}`: " + verdict(
                 f"`{a_name}`", f"`{px4}`", s_px4, adjusted[f"{px4}:failures"],
