@@ -126,3 +126,13 @@ def test_compare_keeps_the_per_axis_rule_shares_out_of_its_holm_family():
               if k not in PER_AXIS_RULE_SHARES and not (k.startswith("rule") and
                                                         d["a_mean"] == d["b_mean"])}
     assert m["rms_3d_m"]["wilcoxon_p_holm"] == holm(family)["rms_3d_m"]
+
+
+def test_long_arm_names_fit_an_axis():
+    from octopid.study.figures import AXIS_NAME_MAX, axis_name
+
+    assert axis_name("paper-tuned-wind [b: controller.kind=se3]") == (
+        "paper-tuned-wind [b: controller.kind=se3]")
+    long = "paper-tuned-classic [b: " + ", ".join(f"airframe.k{i}=0.05" for i in range(12)) + "]"
+    assert axis_name(long) == "paper-tuned-classic [b: 12 overrides]"
+    assert len(axis_name("x" * 200)) == AXIS_NAME_MAX

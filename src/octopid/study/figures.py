@@ -41,7 +41,8 @@ from ..output.files import atomic_write
 from .criteria import LIMITS
 from .stats import wilson
 
-__all__ = ["error_distribution", "versus_parameter", "failure_maps", "paired_scatter",
+__all__ = ["axis_name", "AXIS_NAME_MAX", "error_distribution", "versus_parameter",
+           "failure_maps", "paired_scatter",
            "completed_metric", "completed", "failed", "failure_counts", "histogram_edges",
            "ecdf", "wide", "Binned", "binned",
            "FailureGrid", "failure_pairs", "failure_grid", "difference_window", "QUANTILE_LINES"]
@@ -310,6 +311,25 @@ def versus_parameter(dfs: dict, key: str, metric: str, label: str, discrete: boo
     return _save(fig, path)
 
 
+#: the longest arm name an axis label shows whole (characters)
+AXIS_NAME_MAX = 48
+
+
+def axis_name(name: str, limit: int = AXIS_NAME_MAX) -> str:
+    """An arm's name short enough for an axis: ``preset [b: 12 overrides]`` when its list of
+    ``--set-b`` overrides would overflow (the page and study.json give them in full)."""
+    if len(name) <= limit:
+        return name
+    base, sep, rest = name.partition(" [")
+    if sep and rest.endswith("]") and ": " in rest:
+        label, _, items = rest[:-1].partition(": ")
+        n = items.count(", ") + 1
+        short = f"{base} [{label}: {n} override{'s' if n > 1 else ''}]"
+        if len(short) <= limit:
+            return short
+    return name[:limit - 3] + "..."
+
+
 def failure_maps(df, keys: list, path, title: str = "", max_keys: int = 4,
                  bins: int = 8) -> Path | None:
     """Failure rate over each pair of the first ``max_keys`` varied keys (2-D bins of equal
@@ -365,11 +385,12 @@ def paired_scatter(a, b, label: str, names: tuple, path) -> Path:
         if (~inside).any():
             ax_d.text(0.02, 0.95, f"{int((~inside).sum())} flights outside the 1-99 % range "
                       "shown", transform=ax_d.transAxes, fontsize=8, va="top")
-    ax_s.set_xlabel(names[0])
-    ax_s.set_ylabel(names[1])
+    na, nb = (axis_name(n) for n in names)
+    ax_s.set_xlabel(na)
+    ax_s.set_ylabel(nb)
     ax_s.set_title(f"{label}, flight by flight")
     ax_s.grid(alpha=0.3)
-    ax_d.set_xlabel(f"{names[1]} - {names[0]} (same unit)")
+    ax_d.set_xlabel(f"{nb} - {na} (same unit)")
     ax_d.set_ylabel("flights completed by both")
     ax_d.set_title("paired differences (same conditions and seed)")
     return _save(fig, path)
