@@ -31,6 +31,9 @@ import numpy as np
 import pandas as pd
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "docs"))
+from robustness import paired_rate_difference  # noqa: E402 - docs/robustness.py (Newcombe)
+
 PRESETS = ROOT / "src" / "octopid" / "presets"
 DOC = ROOT / "docs" / "controllers.md"
 BEGIN, END = "<!-- fair-table: begin -->", "<!-- fair-table: end -->"
@@ -175,17 +178,19 @@ def verdict(name_a: str, name_b: str, s: dict, p_fail: float | None, p_rms: floa
     """One generated sentence per pair: failures first, then the typical error, then the
     tail, each said only as far as its adjusted test and its interval agree."""
     pf = s["paired_failures"]
-    fa, fb = s["arms"]["a"]["failure"]["p"], s["arms"]["b"]["failure"]["p"]
+    d, dlo, dhi = paired_rate_difference(pf)
     parts = []
-    if p_fail is not None and p_fail < 0.05:
-        worse = name_a if fa > fb else name_b
-        parts.append(f"{worse} fails its mission significantly more often ({pf['a_only']} "
-                     f"flights failed by a only, {pf['b_only']} by b only; Holm-adjusted "
-                     f"McNemar p = {p_fail:.2g})")
+    counts = (f"{pf['a_only']} flights failed by a only, {pf['b_only']} by b only; b - a "
+              f"{100 * d:+.1f} points [{100 * dlo:+.1f}, {100 * dhi:+.1f}] (Newcombe); "
+              f"Holm-adjusted McNemar p = {'n/a' if p_fail is None else format(p_fail, '.2g')}")
+    if p_fail is not None and p_fail < 0.05 and (dlo > 0 or dhi < 0):
+        worse = name_b if dlo > 0 else name_a
+        parts.append(f"{worse} fails its mission significantly more often ({counts})")
+    elif dlo <= 0 <= dhi:
+        parts.append(f"the failure rates do not differ detectably ({counts})")
     else:
-        parts.append(f"the failure rates do not differ significantly ({pf['a_only']} flights "
-                     f"failed by a only, {pf['b_only']} by b only; Holm-adjusted McNemar p = "
-                     f"{'n/a' if p_fail is None else format(p_fail, '.2g')})")
+        parts.append(f"the failure rates: the interval and the adjusted test disagree, no "
+                     f"reading ({counts})")
     r = s["all_flights"]["rms_3d_m"]
     hl = r["hodges_lehmann"]
     lo, hi = hl["ci"]
@@ -345,9 +350,11 @@ def render(args, rows, nom, studies, adjusted, trained, wall, walls, l0) -> str:
         out.append(f"| `{preset}` | " + " | ".join(where_rows(df, "b")) + " |")
     out += ["", f"**Paired against `{a_name}`** (a), the same flights; p-values adjusted by "
             "Holm over the ten tests of this table (five McNemar tests of the failures, five "
-            "all-flights Wilcoxon tests of the RMS error):", "",
-            "| b | failed by a only / b only | McNemar p (Holm) | Hodges-Lehmann b - a of the "
-            "RMS, mm [95 %] | Wilcoxon p (Holm) | b wins |", "|---|---:|---:|---:|---:|---:|"]
+            "all-flights Wilcoxon tests of the RMS error); a reading says \"significantly\" "
+            "only when the adjusted test and the interval agree:", "",
+            "| b | failed by a only / b only | b - a failure rate, points [Newcombe 95 %] | "
+            "McNemar p (Holm) | Hodges-Lehmann b - a of the RMS, mm [95 %] | Wilcoxon p (Holm) "
+            "| b wins |", "|---|---:|---:|---:|---:|---:|---:|"]
     for preset, (s, _) in studies.items():
         pf = s["paired_failures"]
         r = s["all_flights"]["rms_3d_m"]
@@ -356,7 +363,9 @@ def render(args, rows, nom, studies, adjusted, trained, wall, walls, l0) -> str:
                   f"{1e3 * hl['value']:+.1f} [{1e3 * hl['ci'][0]:+.1f}, {1e3 * hl['ci'][1]:+.1f}]"
                   if hl["ci"][0] is not None else "n/a")
         pr = adjusted[f"{preset}:rms"]
+        d, dlo, dhi = paired_rate_difference(pf)
         out.append(f"| `{preset}` | {pf['a_only']} / {pf['b_only']} | "
+                   f"{100 * d:+.1f} [{100 * dlo:+.1f}, {100 * dhi:+.1f}] | "
                    f"{adjusted[f'{preset}:failures']:.2g} | {hl_txt} | "
                    f"{'n/a' if pr is None else format(pr, '.2g')} | "
                    f"{100 * s['win']['b_wins']:.1f} % |")

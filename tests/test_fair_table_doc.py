@@ -14,7 +14,8 @@ spec.loader.exec_module(fair_table)
 
 def summary(a_only=0, b_only=0, fa=0.0, fb=0.0, hl=0.01, ci=(0.005, 0.02), by_failures=False,
             q90_ci=(None, None), a_failed=False, b_failed=False, degenerate=None):
-    return {"paired_failures": {"a_only": a_only, "b_only": b_only},
+    return {"paired_failures": {"a_only": a_only, "b_only": b_only, "both": 5,
+                                "neither": 100 - a_only - b_only - 5},
             "arms": {"a": {"failure": {"p": fa}}, "b": {"failure": {"p": fb}}},
             "all_flights": {"rms_3d_m": {
                 "degenerate": degenerate,
@@ -32,7 +33,7 @@ def test_significant_only_when_test_and_interval_agree():
     # the interval excludes 0 but the adjusted test does not reject: no "significant", no
     # "does not differ"
     text = fair_table.verdict("A", "B", summary(), p_fail=0.3, p_rms=0.2)
-    assert "the failure rates do not differ significantly" in text
+    assert "the failure rates do not differ detectably" in text
     assert "disagree, no reading" in text and "does not differ (" not in text
 
 
