@@ -71,6 +71,13 @@ TEST = dict(
           "wind.mean_m_s.0=uniform(-5,5)", "wind.mean_m_s.1=uniform(-5,5)"])
 
 
+#: the held-out flights again, flown on the estimate: paper-tuned-rtk's sensor suite (IMU,
+#: RTK GNSS, barometer, magnetometer) and EKF under every controller
+EKF_SET = ["sensors.kind=suite", "sensors.imu.profile=bmi088", "sensors.gnss.profile=f9p-rtk",
+           "sensors.baro.profile=ms5611", "sensors.mag.profile=ist8310", "estimator.kind=ekf"]
+EKF_BEGIN, EKF_END = "<!-- fair-table-ekf: begin -->", "<!-- fair-table-ekf: end -->"
+
+
 def octopid(*argv) -> None:
     subprocess.run([sys.executable, "-m", "octopid.cli", *argv], check=True)
 
@@ -88,13 +95,13 @@ def train_argv(preset: str, space: str, out: Path) -> list[str]:
     return [*argv, "--name", preset, "--out", str(out / "train" / preset)]
 
 
-def compare_argv(b: str, runs: int, out: Path) -> list[str]:
+def compare_argv(b: str, runs: int, out: Path, ekf: bool = False) -> list[str]:
     argv = ["octopid", "compare", ARMS[0][0], b, "--runs", str(runs), *TEST["options"]]
-    for s in TEST["set"]:
+    for s in TEST["set"] + (EKF_SET if ekf else []):
         argv += ["--set", s]
     for v in TEST["vary"]:
         argv += ["--vary", v]
-    return [*argv, "--no-plots", "--out", str(out / "test" / b)]
+    return [*argv, "--no-plots", "--out", str(out / ("test-ekf" if ekf else "test") / b)]
 
 
 def load() -> str:
@@ -234,6 +241,10 @@ def main() -> None:
     ap.add_argument("--reuse", action="store_true",
                     help="keep a comparison whose folder already holds this command's study")
     ap.add_argument("--only", default=None, help="run only the comparison with this arm b")
+    ap.add_argument("--estimator", action="store_true",
+                    help="fly the held-out flights on the sensor suite and EKF instead (the "
+                         "section between the fair-table-ekf markers)")
+    ap.add_argument("--runs-ekf", type=int, default=100)
     args = ap.parse_args()
     trained = {}
     for preset, space, _ in ARMS:
@@ -249,11 +260,15 @@ def main() -> None:
                             ROOT / "docs" / "tuning" / f"{preset}.json")
     studies, walls = {}, {}
     l0 = load()
-    walls_file = args.out / "test" / "wall_s.json"
+    ekf = args.estimator
+    sub = "test-ekf" if ekf else "test"
+    runs = args.runs_ekf if ekf else args.runs
+    (args.out / sub).mkdir(parents=True, exist_ok=True)
+    walls_file = args.out / sub / "wall_s.json"
     known = json.loads(walls_file.read_text()) if walls_file.is_file() else {}
     for preset, _, _ in ARMS[1:]:
-        argv = compare_argv(preset, args.runs, args.out)
-        folder = args.out / "test" / preset
+        argv = compare_argv(preset, runs, args.out, ekf)
+        folder = args.out / sub / preset
         t0 = time.perf_counter()
         if args.only is not None and preset != args.only:
             if not (folder / "summary.json").is_file():
@@ -283,10 +298,15 @@ def main() -> None:
     first_df = studies[ARMS[1][0]][1]
     rows = {a_name: arm_rows(first_df, "a")}
     rows.update({p: arm_rows(df, "b") for p, (_, df) in studies.items()})
-    nom = {p: nominal(p) for p, _, _ in ARMS}
-    text = render(args, rows, nom, studies, adjusted, trained, wall, walls, l0)
+    if ekf:
+        text = render_ekf(runs, rows, studies, adjusted, wall, l0)
+        begin, end = EKF_BEGIN, EKF_END
+    else:
+        nom = {p: nominal(p) for p, _, _ in ARMS}
+        text = render(args, rows, nom, studies, adjusted, trained, wall, walls, l0)
+        begin, end = BEGIN, END
     doc = DOC.read_text()
-    i, j = doc.index(BEGIN) + len(BEGIN), doc.index(END)
+    i, j = doc.index(begin) + len(begin), doc.index(end)
     DOC.write_text(doc[:i] + "\n" + text + "\n" + doc[j:])
     print(f"wrote {DOC}")
 
@@ -392,6 +412,28 @@ def render(args, rows, nom, studies, adjusted, trained, wall, walls, l0) -> str:
             adjusted[f"{preset}:rms"]))
     out += ["", "*Wall time per comparison: " + ", ".join(
         f"{p} {w:.0f} s" for p, w in walls.items()) + ".*"]
+    return "\n".join(out)
+
+
+def render_ekf(runs, rows, studies, adjusted, wall, l0) -> str:
+    """The held-out flights on the estimate: the arms' outcomes and the paired verdicts."""
+    a_name = ARMS[0][0]
+    out = ["```bash", shell(compare_argv(ARMS[1][0], runs, Path("out/fair"), ekf=True)), "```",
+           "", f"({runs} paired flights per comparison, {wall:.0f} s of wall time in all, "
+           f"{l0} when the document was written.)", "",
+           "| arm | mission failures, % [Wilson 95 %] | diverged or crashed, % | median RMS, mm "
+           "[95 %] | 90 % quantile of RMS, mm [95 %] | failed by |",
+           "|---|---:|---:|---:|---:|---|"]
+    for preset, _, _ in ARMS:
+        r = rows[preset]
+        limits = ", ".join(f"{k} {v}" for k, v in r["limits"].items()) or "-"
+        out.append(f"| `{preset}` | {pct(r['fail'])} | {100 * r['lost']['p']:.1f} | "
+                   f"{interval(r['median'])} | {interval(r['q90'])} | {limits} |")
+    out += ["", "**Readings** (Holm over the ten tests of this section; generated):", ""]
+    for preset, (s, _) in studies.items():
+        out.append(f"* `{a_name}` against `{preset}`: " + verdict(
+            f"`{a_name}`", f"`{preset}`", s, adjusted[f"{preset}:failures"],
+            adjusted[f"{preset}:rms"]))
     return "\n".join(out)
 
 

@@ -614,8 +614,11 @@ def test_cli_ctrl_c_then_resume_gives_the_uninterrupted_table(client, tmp_path):
     of flying after the third chunk is written (measured, load 3; longer under load), and
     6-9 of the 32 chunks were on disk at the interrupt."""
     out = tmp_path / "mc"
-    args = ["montecarlo", "paper-tuned", "--runs", "96", "--set", "timing.duration_s=60",
-            "--vary", "airframe.mass_kg=uniform(7.6, 9.4)", "--seed", "3", "--chunk", "3",
+    # 64 chunks of 2 flights: the faster study start of issue 22 left too little flying after
+    # the third chunk of the 32 chunks this test had (a CI run found the study done at the
+    # SIGINT)
+    args = ["montecarlo", "paper-tuned", "--runs", "128", "--set", "timing.duration_s=60",
+            "--vary", "airframe.mass_kg=uniform(7.6, 9.4)", "--seed", "3", "--chunk", "2",
             "--workers", "2", "--no-plots", "--out", str(out)]
     env = dict(os.environ, PYTHONPATH=SRC)
     p = subprocess.Popen([sys.executable, "-m", "octopid.cli", *args], env=env, cwd=tmp_path,
@@ -633,10 +636,10 @@ def test_cli_ctrl_c_then_resume_gives_the_uninterrupted_table(client, tmp_path):
     assert "Traceback" not in stderr  # the workers ignore SIGINT; the client stops them
     assert "--resume continues the study" in " ".join(stdout.split())
     written = len(list(out.glob("chunks/*.parquet")))
-    assert 3 <= written < 32 and not (out / "flights.parquet").exists()
+    assert 3 <= written < 64 and not (out / "flights.parquet").exists()
     r = _cli(*args, "--resume", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    want = montecarlo("paper-tuned", 96, ["airframe.mass_kg=uniform(7.6, 9.4)"],
+    want = montecarlo("paper-tuned", 128, ["airframe.mass_kg=uniform(7.6, 9.4)"],
                       overrides=["timing.duration_s=60"], seed=3, client=client,
                       out=tmp_path / "ref", figures=False)
     pd.testing.assert_frame_equal(pd.read_parquet(out / "flights.parquet"), want.table,

@@ -58,6 +58,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..kernel.batch import run_batch
+from ..metrics.catalogue import STUDY_METRICS
 from .criteria import criterion, judge
 from .engine import STATUS_NAMES, StudyError, StudySpec, compile_flight, make_plan
 from .tune_spaces import RobustSpace, robust_space
@@ -70,6 +71,8 @@ OPTIMIZERS = ("cma", "de")
 J_INVALID = 21.0
 #: CVaR level: the mean of the worst (1 - ALPHA) share of the flights
 ALPHA = 0.9
+#: the flights.parquet column of the RMS 3-D error after the warm-up (the catalogue's first)
+RMS = STUDY_METRICS[0].key
 
 
 @dataclass(frozen=True)
@@ -127,11 +130,11 @@ def objective_terms(df, crit: dict, duration_s: float) -> dict:
     """``J`` and its terms from a judged per-flight table (``flights.parquet`` columns)."""
     passed = (df["mission"] == "pass").to_numpy()
     flown = (df["status"] == "ok").to_numpy()
-    s = flight_scores(passed, flown, df["rms_3d_m"].to_numpy(dtype=float),
+    s = flight_scores(passed, flown, df[RMS].to_numpy(dtype=float),
                       df["t_end_s"].to_numpy(dtype=float), duration_s, float(crit["rms_error_m"]))
     fail = float(np.mean(~passed))
     tail = cvar(s)
-    rms = np.where(flown, df["rms_3d_m"].to_numpy(dtype=float), np.inf)
+    rms = np.where(flown, df[RMS].to_numpy(dtype=float), np.inf)
     return {"J": fail + tail, "failure_rate": fail, "cvar90_score": tail,
             "median_rms_m": float(np.median(rms)), "failed": int(np.sum(~passed)),
             "diverged": int(np.sum(~flown))}
