@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import os
+import signal
 from pathlib import Path
 
 # One kernel per controller kind with every feature compiled, not one per scenario structure:
@@ -14,6 +15,14 @@ os.environ.setdefault("OCTOPID_KERNEL", "wide")
 #: health logs aside), in the kernel's log order
 RESULT_ARRAYS = ("t", "state", "ref", "u", "moments", "thrust_cmd", "thrust_sat", "thrust",
                  "rotor_speed", "rule", "sat")
+
+
+def default_sigint():
+    """``preexec_fn`` of a child the test sends SIGINT: SIGINT to its default before exec.
+    A runner started in the background (``cmd &`` in a script) ignores SIGINT, the child
+    inherits that, and octopid keeps an ignored SIGINT ignored (a background job), so the
+    test's Ctrl-C would be lost."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
 
 
 def live_in_group(pgid: int) -> list[int]:

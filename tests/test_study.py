@@ -17,6 +17,7 @@ import pytest
 from scipy import stats
 
 import octopid
+from conftest import default_sigint
 from octopid.kernel import inflight
 from octopid.kernel.sim import log_buffers, new_work, run_steps
 from octopid.kernel.spec import spec_of
@@ -614,16 +615,13 @@ def test_cli_ctrl_c_then_resume_gives_the_uninterrupted_table(client, tmp_path):
     of flying after the third chunk is written (measured, load 3; longer under load), and
     6-9 of the 32 chunks were on disk at the interrupt."""
     out = tmp_path / "mc"
-    # 64 chunks of 2 flights: the faster study start of issue 22 left too little flying after
-    # the third chunk of the 32 chunks this test had (a CI run found the study done at the
-    # SIGINT)
-    args = ["montecarlo", "paper-tuned", "--runs", "128", "--set", "timing.duration_s=60",
-            "--vary", "airframe.mass_kg=uniform(7.6, 9.4)", "--seed", "3", "--chunk", "2",
+    args = ["montecarlo", "paper-tuned", "--runs", "96", "--set", "timing.duration_s=60",
+            "--vary", "airframe.mass_kg=uniform(7.6, 9.4)", "--seed", "3", "--chunk", "3",
             "--workers", "2", "--no-plots", "--out", str(out)]
     env = dict(os.environ, PYTHONPATH=SRC)
     p = subprocess.Popen([sys.executable, "-m", "octopid.cli", *args], env=env, cwd=tmp_path,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=default_sigint)
     t0 = time.perf_counter()
     # the study writes into a hidden sibling of its folder until it is complete
     while len(list(tmp_path.glob(".mc.octopid-*/chunks/*.parquet"))) < 3 and \
@@ -636,10 +634,10 @@ def test_cli_ctrl_c_then_resume_gives_the_uninterrupted_table(client, tmp_path):
     assert "Traceback" not in stderr  # the workers ignore SIGINT; the client stops them
     assert "--resume continues the study" in " ".join(stdout.split())
     written = len(list(out.glob("chunks/*.parquet")))
-    assert 3 <= written < 64 and not (out / "flights.parquet").exists()
+    assert 3 <= written < 32 and not (out / "flights.parquet").exists()
     r = _cli(*args, "--resume", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    want = montecarlo("paper-tuned", 128, ["airframe.mass_kg=uniform(7.6, 9.4)"],
+    want = montecarlo("paper-tuned", 96, ["airframe.mass_kg=uniform(7.6, 9.4)"],
                       overrides=["timing.duration_s=60"], seed=3, client=client,
                       out=tmp_path / "ref", figures=False)
     pd.testing.assert_frame_equal(pd.read_parquet(out / "flights.parquet"), want.table,

@@ -21,6 +21,7 @@ import pandas as pd
 import pytest
 
 import octopid
+from conftest import default_sigint
 from octopid.output.files import SCENARIO_HEADER
 from octopid.study import engine, sampling
 
@@ -276,7 +277,7 @@ def test_a_signal_in_every_phase_stops_everything(phase, signum, tmp_path):
     env = dict(os.environ, PYTHONPATH=SRC)
     p = subprocess.Popen([sys.executable, "-m", "octopid.cli", *args], env=env, cwd=tmp_path,
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                         start_new_session=True)
+                         start_new_session=True, preexec_fn=default_sigint)
     host = None
     t0 = time.perf_counter()
     while time.perf_counter() - t0 < 200 and p.poll() is None:
