@@ -21,7 +21,6 @@ Imports :mod:`.robust`, :mod:`.tune_spaces`, the study's sampling and the output
 
 from __future__ import annotations
 
-import difflib
 import json
 import math
 import os
@@ -33,8 +32,8 @@ from ..scenario.core import load_scenario
 from .engine import StudyError
 from .inprocess import threads_here
 from .robust import RobustSpec, Trainer, tune_robust
-from .sampling import SAMPLERS, parse_vary
-from .tune_spaces import SPACE_NAMES, parse_bounds
+from .sampling import parse_vary
+from .tune_spaces import parse_bounds
 
 __all__ = ["run_tune_robust", "OBJECTIVE_TEXT", "read_log"]
 
@@ -49,13 +48,8 @@ DOC = "tune.json"
 
 
 def _check_options(args) -> None:
-    if args.space not in SPACE_NAMES:
-        near = difflib.get_close_matches(args.space, SPACE_NAMES, n=1)
-        raise StudyError(f"--space {args.space}: unknown space"
-                         + (f" (did you mean {near[0]}?)" if near else "")
-                         + f"; expected one of {', '.join(SPACE_NAMES)}")
-    if args.sampler not in SAMPLERS:
-        raise StudyError(f"--sampler {args.sampler}: expected one of {', '.join(SAMPLERS)}")
+    """The options no later step checks (the space, the sampler, the budget and the
+    distributions are checked by :class:`.robust.Trainer`, before any flight)."""
     if args.threads is not None and args.threads < 1:
         raise StudyError(f"--threads {args.threads}: expected an integer >= 1")
     if args.warmup is not None and not (math.isfinite(args.warmup) and args.warmup >= 0):
