@@ -786,7 +786,9 @@ def test_csv_that_would_not_fit_on_the_disk_is_refused(octo, tmp_path, monkeypat
 
 @needs_proc
 def test_sigterm_stops_tune_and_its_workers(tmp_path):
-    p = subprocess.Popen([*CLI, "tune", "--generations", "1", "--workers", "2", "--out",
+    # 25 generations (6656 evaluations, minutes of work): one generation (512) could finish
+    # inside the second we wait after the workers appear, as it did on a fast CI machine
+    p = subprocess.Popen([*CLI, "tune", "--generations", "25", "--workers", "2", "--out",
                           str(tmp_path / "t.toml")], cwd=tmp_path, env=env(),
                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
                          start_new_session=True)
@@ -796,6 +798,7 @@ def test_sigterm_stops_tune_and_its_workers(tmp_path):
             assert p.poll() is None and time.monotonic() < t_end, p.communicate()
             time.sleep(0.05)
         time.sleep(1.0)
+        assert p.poll() is None, p.communicate()
         os.kill(p.pid, signal.SIGTERM)
         _, err = p.communicate(timeout=60)
         gone_after = wait_gone(p.pid, 10)
