@@ -182,6 +182,7 @@ def test_run_no_plots_and_csv_every(tmp_path):
     assert "3 files in" in p.stdout
 
 
+@pytest.mark.slow
 def test_plot_after_no_plots_draws_the_figures_of_a_run_with_figures(tmp_path):
     args = ("paper", "--set", "timing.duration_s=1", "--set", "ground.enabled=false")
     p = octopid_cli("run", *args, "--out", tmp_path / "with", cwd=tmp_path)
@@ -196,6 +197,7 @@ def test_plot_after_no_plots_draws_the_figures_of_a_run_with_figures(tmp_path):
     assert_no_leftovers(tmp_path / "later")
 
 
+@pytest.mark.slow
 def test_plot_refuses_what_is_not_a_run_folder(tmp_path):
     (tmp_path / "empty").mkdir()
     for where, needle in ((tmp_path / "empty", "has no timeseries.csv, metrics.json, "
@@ -219,6 +221,7 @@ def test_plot_refuses_what_is_not_a_run_folder(tmp_path):
     assert listing(out) == DATA_FILES
 
 
+@pytest.mark.slow
 def test_run_svg_and_pdf(tmp_path):
     out = tmp_path / "o"
     p = octopid_cli("run", "hover", "--set", "timing.duration_s=1", "--format", "svg,pdf",
@@ -637,7 +640,8 @@ def work_dirs(parent: Path, name: str) -> list[Path]:
 
 
 @needs_proc
-@pytest.mark.parametrize("delay_s", [0.2, 1.5, 4.0])
+@pytest.mark.parametrize("delay_s", [0.2, pytest.param(1.5, marks=pytest.mark.slow),
+                                     pytest.param(4.0, marks=pytest.mark.slow)])
 def test_sigint_while_the_kernel_compiles_is_a_clean_interrupt(tmp_path, delay_s):
     """Ctrl-C before the flight's first step (an empty numba cache: the kernel is being
     compiled): exit 130 with one line, no partial result, nothing left behind.  The signal

@@ -168,6 +168,7 @@ WORLD = ["wind.mean_m_s=[2, 0, 0]", "wind.turbulence='light'", "sensors.profile=
          "timing.duration_s=25"]
 
 
+@pytest.mark.slow
 def test_swapping_the_kind_changes_nothing_else():
     # the world on: wind, turbulence, drag, sensors and a rotor fault (octo-x-rotor-out)
     base = load_scenario("octo-x-rotor-out", WORLD).compile()
@@ -248,6 +249,7 @@ def test_bad_controller_parameters_give_one_line_errors(override, key):
     assert "\n" not in msg and key in msg
 
 
+@pytest.mark.slow
 def test_octopid_run_flies_the_new_presets(tmp_path):
     for name in ("helix-se3", "helix-lqr"):
         p = subprocess.run([sys.executable, "-m", "octopid.cli", "run", name, "--set",

@@ -85,6 +85,7 @@ def test_run_without_blocking_findings_prints_no_warning(tmp_path):
     assert p.returncode == 0 and p.stderr == "", p.stderr
 
 
+@pytest.mark.slow
 def test_strict_refuses_and_fail_on_divergence_keeps_its_meaning(tmp_path):
     out = tmp_path / "o"
     p = octopid_cli("run", "paper-tuned", "--set", "timing.ts_s=1", "--strict", "--out", out,
@@ -262,6 +263,7 @@ def test_did_you_mean_for_options(tmp_path, args, needle):
     assert needle in p.stderr and len(p.stderr.splitlines()) == 1, p.stderr
 
 
+@pytest.mark.slow
 def test_user_text_is_printed_as_it_is(tmp_path):
     """A scenario whose name and description hold rich markup and emoji codes."""
     name = "odd [bold]name[/bold] :100:"

@@ -209,12 +209,14 @@ def fuzz(n: int) -> settings:
 
 @fuzz(500)
 @given(case=preset_and_overrides())
+@pytest.mark.slow
 def test_fuzz_scenario_tables(case):
     _either_result_or_one_error(*case)
 
 
 @fuzz(400)
 @given(case=preset_and_set_strings())
+@pytest.mark.slow
 def test_fuzz_set_strings(case):
     _either_result_or_one_error(*case)
 
@@ -370,6 +372,7 @@ def _cli(args, cwd):
 
 @fuzz(8)
 @given(command=st.sampled_from(["run", "check"]), case=preset_and_set_strings())
+@pytest.mark.slow
 def test_fuzz_cli(command, case):
     preset, items = case
     items = [t for t in items if "\x00" not in t]  # an argument cannot hold a NUL byte

@@ -155,7 +155,8 @@ def test_images_are_not_blank(ok_dir):
         assert np.count_nonzero(a < 200) > 2_000
 
 
-@pytest.mark.parametrize("fmt, magic", [("svg", b"<?xml"), ("pdf", b"%PDF-")])
+@pytest.mark.parametrize("fmt, magic", [("svg", b"<?xml"),
+                                        pytest.param("pdf", b"%PDF-", marks=pytest.mark.slow)])
 def test_vector_formats(tmp_path, fmt, magic):
     r = diverged_run(400) if fmt == "svg" else make_run(400)
     paths = plot_all(r, tmp_path, formats=(fmt,))
@@ -169,6 +170,7 @@ def test_vector_formats(tmp_path, fmt, magic):
     assert leftovers(tmp_path) == []
 
 
+@pytest.mark.slow
 def test_several_formats_normalisation_and_replacement(tmp_path):
     target = tmp_path / "fig04_phi.png"
     target.write_bytes(b"old")
@@ -643,6 +645,7 @@ def test_failed_rotor_line_is_visible(tmp_path):
                                       and ln in data_lines(ax))
 
 
+@pytest.mark.slow
 def test_fault_markers_on_rotor_speed_and_error_figures(tmp_path):
     """A fault and its detection are vertical lines on fig12 and fig14 (issue 20)."""
     r = make_run()

@@ -711,6 +711,7 @@ def distinct_colours(png: bytes) -> int:
 
 
 @pytest.mark.browser
+@pytest.mark.slow
 def test_flight_page_renders_offline(browser, tuned_run):
     path = tuned_run[0] / "report.html"
     loads = [open_page(browser, path) for _ in range(3)]
@@ -761,6 +762,7 @@ def test_slider_moves_the_vehicle(browser, tuned_run):
 
 
 @pytest.mark.browser
+@pytest.mark.slow
 def test_panels_share_one_time_axis(browser, tuned_run):
     from selenium.webdriver.common.action_chains import ActionChains
 
@@ -788,6 +790,7 @@ def test_panels_share_one_time_axis(browser, tuned_run):
 
 
 @pytest.mark.browser
+@pytest.mark.slow
 def test_screenshot_for_the_docs(browser, tuned_run):
     open_page(browser, tuned_run[0] / "report.html")
     browser.execute_async_script(  # show the vehicle a few seconds into the flight
@@ -815,6 +818,7 @@ def test_diverged_report_renders(browser, paper_run):
 
 
 @pytest.mark.browser
+@pytest.mark.slow
 def test_optional_series_render(browser, world_page):
     info = open_page(browser, world_page)
     assert_clean_load(info, 2)

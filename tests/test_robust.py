@@ -231,6 +231,7 @@ def _python(code: str, **extra) -> subprocess.CompletedProcess:
                           text=True, timeout=300)
 
 
+@pytest.mark.slow
 def test_corrupt_numba_cache_heals(tmp_path):
     cache = tmp_path / "cache"
     first = _python(SMALL_COMPILE, OCTOPID_CACHE_DIR=str(cache))
@@ -614,6 +615,7 @@ def test_signal_to_parent_stops_child_and_leaves_nothing(tmp_path, sig, code, li
 
 
 @needs_proc
+@pytest.mark.slow
 def test_sigkill_child_dies_and_next_run_cleans_up(tmp_path):
     """SIGKILL left hidden .fig*.tmp files; now the child dies with the parent
     (PR_SET_PDEATHSIG), and the next run into the folder removes the dead run's folder."""
@@ -813,6 +815,7 @@ def test_sigterm_stops_tune_and_its_workers(tmp_path):
 
 
 @needs_proc
+@pytest.mark.slow
 def test_ctrl_c_during_a_long_kernel_takes_effect_within_half_a_second(tmp_path):
     warm = run_cli("run", "helix-classic", "--set", "timing.duration_s=0.01", "--set",
                    "timing.substeps=1000", "--no-plots", "--out", "w", cwd=tmp_path)

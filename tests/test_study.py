@@ -241,6 +241,7 @@ def test_study_flights_equal_single_runs(reference):
             assert df[name][i] == v or (np.isnan(v) and np.isnan(df[name][i]))
 
 
+@pytest.mark.slow
 def test_table_is_the_same_for_1_worker_2_workers_and_other_chunks(reference, client, tmp_path):
     other_chunk = montecarlo("paper-tuned", client=client, out=tmp_path / "c7", chunk=7, **STUDY)
     assert other_chunk.plan.chunk != reference.plan.chunk
@@ -300,6 +301,7 @@ def test_compare_flies_common_random_numbers(reference, rule5, client, tmp_path)
     assert cmp.summary["metrics"]["rms_3d_m"]["wilcoxon_p"] == pytest.approx(w.pvalue)
 
 
+@pytest.mark.slow
 def test_a_killed_worker_loses_no_flight(reference, client, tmp_path):
     """SIGKILL a worker process while it flies a chunk: Dask reruns its chunks elsewhere."""
     killed = {}
@@ -562,6 +564,7 @@ def test_cli_bad_traces_is_one_line_and_exit_2(command, traces, start, tmp_path)
     assert not (tmp_path / "o").exists()  # nothing ran, nothing written
 
 
+@pytest.mark.slow
 def test_cli_html_and_traces(tmp_path):
     """--html writes study.html; --traces writes traces.parquet, each traced flight the
     single run (octopid.simulate) of its scenario, one row per 10 ms and the last step."""
@@ -605,6 +608,7 @@ def test_cli_html_and_traces(tmp_path):
                 assert {"flight": i, "arm": arm, "status": status, "rows": len(got)} in info["flights"]
 
 
+@pytest.mark.slow
 def test_cli_ctrl_c_then_resume_gives_the_uninterrupted_table(client, tmp_path):
     """Ctrl-C (SIGINT to the whole process group, as a terminal sends it) mid-study: exit 130,
     the chunks so far stay on disk, no worker is left; --resume completes the same table.

@@ -132,6 +132,7 @@ def test_a_folder_with_the_users_files_is_never_touched(tmp_path):
     _one_error(p, "chunks/my-precious.parquet")
 
 
+@pytest.mark.slow
 def test_a_run_folder_needs_force_and_then_holds_only_the_study(tmp_path):
     out = tmp_path / "o"
     out.mkdir()
@@ -179,6 +180,7 @@ def test_a_second_study_into_a_locked_folder_is_refused_with_one_line(tmp_path):
         os.close(fd)
 
 
+@pytest.mark.slow
 def test_resume_with_a_duplicated_chunk_flies_it_again(tmp_path):
     out = tmp_path / "o"
     args = ["montecarlo", "paper-tuned", *TINY, "--chunk", "1", "--out", str(out)]
@@ -196,6 +198,7 @@ def test_resume_with_a_duplicated_chunk_flies_it_again(tmp_path):
                                   check_exact=True)
 
 
+@pytest.mark.slow
 def test_compare_where_one_arm_completes_no_flight(tmp_path):
     """Every flight of b crashes (60 kg on the ground): the page and figures are written,
     the summary says so."""

@@ -51,6 +51,7 @@ def test_which_studies_fly_here():
     assert flies_here(big, 0, None, None)
 
 
+@pytest.mark.slow
 def test_in_process_table_is_the_local_clusters(here, tmp_path):
     montecarlo("paper-tuned", workers=2, out=tmp_path, **STUDY)
     assert _chunks(here) == _chunks(tmp_path) and len(_chunks(here)) == 12

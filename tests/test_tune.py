@@ -294,6 +294,7 @@ def test_tune_small_budget(tuned, training, paper):
     GainsSpec.model_validate(r.gains)
 
 
+@pytest.mark.slow
 def test_tune_is_deterministic(tuned):
     again = small_tune(3)
     np.testing.assert_array_equal(again.x, tuned.x)

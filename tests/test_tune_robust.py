@@ -147,6 +147,7 @@ def robust_args(out, *extra):
     return [*args, *extra]
 
 
+@pytest.mark.slow
 def test_cli_writes_a_preset_and_its_objective_recomputes_from_flights_parquet(tmp_path):
     out = tmp_path / "t"
     p = cli(*robust_args(out, "--name", "px4-test"), cwd=tmp_path)
