@@ -81,7 +81,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-import scipy.linalg
 from numba import njit
 
 from ._check import finite_float, finite_vector
@@ -172,6 +171,8 @@ def _van_loan(A, B, ts):
     M[:k, :k] = -A
     M[:k, k:] = B @ B.T
     M[k:, k:] = A.T
+    import scipy.linalg  # here, not at the top: only a turbulent wind needs it (0.25 s to import)
+
     E = scipy.linalg.expm(M * ts)
     Phi = E[k:, k:].T
     Qd = Phi @ E[:k, k:]
@@ -192,6 +193,8 @@ def _filter_block(order, offset, sigma, L, V, ts):
     T = L / V
     A, B, C = _realisation(order, sigma, T)
     Phi, Qd = _discretise(A, B, ts)
+    import scipy.linalg
+
     P = scipy.linalg.solve_continuous_lyapunov(A, -B @ B.T)
     P = 0.5 * (P + P.T)
     blk = np.zeros(FB_SIZE)
