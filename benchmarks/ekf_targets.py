@@ -5,7 +5,11 @@ what the paper's Expert PID (``paper-tuned-*``) reaches on the same estimates.  
 filter's consistency figures per flight (mean NIS per update type, NEES of position and
 velocity on the logged diagonal).  Prints one line per flight.  Not a test.
 
-    PYTHONPATH=src python benchmarks/ekf_targets.py [--seconds 40] [--seeds 0 1 2]
+    PYTHONPATH=src python benchmarks/ekf_targets.py [--seconds 40] [--seeds 0 1 2] [--case 6]
+
+With several seeds each case ends with a pooled line: per axis, the RMS over the flights of
+the estimate's position error (at the fixes' validity times) and of the GNSS error drawn,
+each divided by the receiver model's sigma (1 = "matches the GNSS error model").
 """
 
 from __future__ import annotations
@@ -30,6 +34,15 @@ CASES = [
     ("paper-tuned-ins", {}, "Expert PID, single-frequency GNSS"),
     ("helix-classic-ins", M9N, "classic PID, single-frequency GNSS, derivative = measurement"),
     ("paper-tuned-rtk", {"estimator.gnss_error_model": "white"}, "Expert PID, RTK, GNSS errors as white"),
+    ("paper-tuned-ins", {"estimator.align_position": "gnss"},
+     "Expert PID, single-frequency GNSS, position aligned on the fix of t = 0"),
+    ("helix-classic-ins", {**M9N, "estimator.align_position": "gnss"},
+     "classic PID, single-frequency GNSS, position aligned on the fix of t = 0"),
+    ("hover", {"sensors.kind": "suite", "sensors.imu": {"profile": "bmi088"}, **M9N,
+               "sensors.baro": {"profile": "ms5611"}, "sensors.mag": {"profile": "ist8310"},
+               "estimator.kind": "ekf", "estimator.align_position": "gnss",
+               "initial.position_m": [0.0, 0.0, 20.0], "trajectory.position_m": [0.0, 0.0, 20.0]},
+     "classic PID hovering at 20 m, single-frequency GNSS, position aligned on the fix of t = 0"),
 ]
 
 
@@ -88,6 +101,7 @@ def main() -> None:
     for i, (preset, over, label) in enumerate(CASES):
         if args.case and i not in args.case:
             continue
+        pooled = []
         for seed in args.seeds:
             sc = octopid.load_scenario(preset, {**over, "timing.duration_s": args.seconds, "seed": seed})
             r = octopid.simulate(sc)
@@ -95,6 +109,15 @@ def main() -> None:
             print(f"[{i}] {preset} ({label}) seed {seed}, {args.seconds:g} s: {r.status} "
                   + " ".join(f"{k}={v:.4f}" if isinstance(v, float) else f"{k}={v}" for k, v in f.items()),
                   flush=True)
+            if f:
+                pooled.append((f["pos_err_axis_at_fixes"], f["gnss_err_axis"], f["gnss_model_sigma"]))
+        if len(pooled) > 1:
+            est, drawn, sig = (np.array(x) for x in zip(*pooled, strict=True))
+            ratio_est = np.sqrt(np.mean(est**2, 0)) / sig[0]
+            ratio_gnss = np.sqrt(np.mean(drawn**2, 0)) / sig[0]
+            print(f"[{i}] pooled over {len(pooled)} seeds, per axis x / y / z, RMS / model sigma "
+                  f"{sig[0].round(3).tolist()} m: estimate's error {ratio_est.round(3).tolist()}, "
+                  f"GNSS error drawn {ratio_gnss.round(3).tolist()}", flush=True)
 
 
 if __name__ == "__main__":

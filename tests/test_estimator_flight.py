@@ -259,3 +259,65 @@ def test_flight_page_has_the_estimator_panels(rtk):
     plain = octopid.simulate(octopid.load_scenario("hover", {"timing.duration_s": 1.0}))
     plain_names = {tr.name for tr in timeseries_figure(flight_from_result(plain))[0].data}
     assert not {"σ x", "NIS gnss pos"} & plain_names
+
+
+def test_align_position_gnss_needs_a_receiver():
+    suite = {k: v for k, v in copy.deepcopy(SUITE).items() if k != "sensors.gnss"}
+    with pytest.raises(ScenarioError, match="estimator.align_position: got 'gnss' without a GNSS "
+                                            "receiver; expected a \\[sensors.gnss\\] section"):
+        octopid.load_scenario("paper-tuned", {**suite, "estimator.align_position": "gnss"})
+    with pytest.raises(ScenarioError, match="estimator.align_position"):
+        octopid.load_scenario("paper-tuned", {**copy.deepcopy(SUITE), "estimator.align_position": "fix"})
+
+
+def _fix_error_at_t0(p, seed):
+    from octopid.world.gnss import GNSS_S_ERR, new_gnss_state
+    from octopid.world.rng import STREAM_GNSS
+    pg = p[int(p[ins_mod.H_GNSS]):int(p[ins_mod.H_GNSS]) + int(p[ins_mod.H_LEN_GNSS])]
+    st, _ = new_gnss_state(pg, seed, STREAM_GNSS)  # the receiver's stream, replayed
+    return st[GNSS_S_ERR:GNSS_S_ERR + 3], pg
+
+
+def _filter(p, ins):
+    return ins[int(p[ins_mod.H_S_EKF]):int(p[ins_mod.H_S_BUF])]
+
+
+def test_aligned_on_the_gnss_fix_of_t0():
+    """``align_position = "gnss"``: the filter starts at the truth plus the receiver's error
+    drawn at t = 0, with the receiver's sigma on the position (plus the fix's white floor),
+    the GNSS error state at 0 with variance sigma^2 and correlation -1 with the position
+    error; the covariance is positive definite; the flight's estimate error starts at that
+    GNSS error and stays consistent with its sigma (the default aligns on the truth)."""
+    from octopid.world.gnss import GNSS_SIGMA
+    over = {"timing.duration_s": 20.0, "estimator.align_position": "gnss"}
+    sc = octopid.load_scenario("paper-tuned-ins", over)
+    b = sc.compile().bundle
+    p = b.ins
+    b0, pg = _fix_error_at_t0(p, sc.seed)
+    sig = pg[GNSS_SIGMA:GNSS_SIGMA + 3]
+    assert np.all(np.abs(b0) > 0.01)  # a metre-class single-frequency error, not the truth
+    est = _filter(p, b.ins_st0)
+    x = est[EL.ES_X:EL.ES_X + EL.NX]
+    assert np.array_equal(x[EL.X_P:EL.X_P + 3], b.x0[:3] + b0)
+    assert np.array_equal(x[EL.X_GB:EL.X_GB + 3], np.zeros(3))
+    P = est[EL.ES_P:EL.ES_P + EL.NE * EL.NE].reshape(EL.NE, EL.NE)
+    for i in range(3):
+        assert P[EL.E_P + i, EL.E_P + i] == sig[i] ** 2 + p[ins_mod.H_GNSS_VAR + i]
+        assert P[EL.E_GB + i, EL.E_GB + i] == sig[i] ** 2
+        assert P[EL.E_P + i, EL.E_GB + i] == P[EL.E_GB + i, EL.E_P + i] == -sig[i] ** 2
+    np.linalg.cholesky(P)
+    truth = octopid.load_scenario("paper-tuned-ins", {"timing.duration_s": 20.0}).compile().bundle
+    xt = _filter(truth.ins, truth.ins_st0)[EL.ES_X:EL.ES_X + EL.NX]
+    assert np.array_equal(xt[EL.X_P:EL.X_P + 3], truth.x0[:3])
+    r = octopid.simulate(sc)
+    assert r_ok(r)
+    e = _errors(r)
+    np.testing.assert_allclose(e[0, :3], b0, rtol=0, atol=1e-12)
+    k = r.t >= 2.0
+    nees = np.mean(np.sum((e[k, :3] / r.estimate_sd[k, :3]) ** 2, axis=1))
+    assert 0.1 <= nees <= 9.0, nees
+    # a gym episode re-seeded aligns on that seed's fix
+    rng = b.rng_seed.copy()
+    st = ins_mod.episode_ins(p, b.ins_st0, b.x0, rng, seed=5)
+    b5, _ = _fix_error_at_t0(p, 5)
+    assert np.array_equal(_filter(p, st)[EL.ES_X + EL.X_P:EL.ES_X + EL.X_P + 3], b.x0[:3] + b5)

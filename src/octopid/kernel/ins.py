@@ -35,6 +35,12 @@ Alignment (:func:`pack_ins`): at t = 0 from the true initial state, with
 with the true initial attitude (roll and pitch then come out exact), the true yaw, position
 and velocity; the initial covariance from ``[estimator]`` (``init_*_sd``).  This is the
 "aligned on the ground before take-off" case; the sensors' biases are unknown to the filter.
+With ``align_gnss`` the position is instead the GNSS fix of validity t = 0, ``p0 + b0`` (the
+receiver's error state drawn at its start, ``world.gnss.GNSS_S_ERR``), as PX4's EKF2 takes its
+origin from GNSS: the position variance is the receiver's ``sigma^2`` per axis and, with the
+GNSS error states, the error state starts at 0 with variance ``sigma^2`` and a correlation of
+-1 with the position error (``delta p = -b0``, ``delta b = b0``), plus the fix's white floor
+``H_GNSS_VAR`` on the position so the covariance stays positive definite.
 
 Layer: kernel.  Imports world (the sensors), estimation (the EKF).
 """
@@ -63,18 +69,30 @@ from ..estimation.layout import (
     C_INNOV,
     C_NIS,
     C_REJECTED,
+    E_GB,
+    E_P,
+    EP_GB_ON,
     ES_COUNTERS,
+    ES_P,
     ES_STATUS,
     ES_T_DIVERGED,
     N_TYPES,
     NC,
+    NE,
     T_BARO,
     T_GNSS_POS,
     T_GNSS_VEL,
     T_MAG,
 )
 from ..world.baro import baro_sample, new_baro_state
-from ..world.gnss import GNSS_OUT_SIZE, GNSS_OUT_T_VALID, gnss_sample, new_gnss_state
+from ..world.gnss import (
+    GNSS_OUT_SIZE,
+    GNSS_OUT_T_VALID,
+    GNSS_S_ERR,
+    GNSS_SIGMA,
+    gnss_sample,
+    new_gnss_state,
+)
 from ..world.imu import IMU_DT, IMU_G, imu_sample, new_imu_state
 from ..world.mag import mag_sample, new_mag_state
 from ..world.rng import STREAM_BARO, STREAM_GNSS, STREAM_IMU, STREAM_MAG
@@ -100,7 +118,8 @@ H_S_MAG = 13
 H_S_EKF = 14
 H_S_BUF = 15
 H_GNSS_VAR = 16  # 6 variances pushed with each fix: position x y z, velocity x y z
-NH = 22
+H_ALIGN_GNSS = 22  # 1: the position aligned on the GNSS fix of validity t = 0 (pack_ins)
+NH = 23
 
 # ---- buffers (from Work.ins[H_S_BUF]) ------------------------------------------------------
 B_IMU = 0  # 6 IMU output
@@ -132,14 +151,18 @@ NEST = EST_IMU + 6
 INNOV_COLUMNS = ((T_GNSS_POS, 0, 3), (T_GNSS_VEL, 3, 3), (T_BARO, 6, 1), (T_MAG, 7, 3))
 
 
-def pack_ins(*, x0, seed_of, rng_seed, imu, gnss, baro, mag, ekf, gnss_var):
+def pack_ins(*, x0, seed_of, rng_seed, imu, gnss, baro, mag, ekf, gnss_var, align_gnss=False):
     """``(ins, ins_st0)`` for the bundle.
 
     ``imu``, ``gnss``, ``baro``, ``mag`` are packed sensor parameters (or None: absent; the
     IMU is required), ``ekf`` the packed filter (``pack_ekf``), ``gnss_var`` the 6 variances
     pushed with each fix, ``seed_of(stream)`` the seed of a sensor's stream; each sensor's
-    generator state, advanced past its start draws, is written to ``rng_seed[stream]``.
+    generator state, advanced past its start draws, is written to ``rng_seed[stream]``;
+    ``align_gnss``: the position aligned on the GNSS fix of t = 0 (module docstring; needs
+    ``gnss``).
     """
+    if align_gnss and gnss is None:
+        raise ValueError("align_gnss needs a GNSS receiver")
     blocks = [np.zeros(0) if p is None else np.asarray(p, dtype=float)
               for p in (imu, gnss, baro, mag, ekf)]
     head = np.zeros(NH)
@@ -149,6 +172,7 @@ def pack_ins(*, x0, seed_of, rng_seed, imu, gnss, baro, mag, ekf, gnss_var):
         head[H_LEN_IMU + k] = p.shape[0]
         off += p.shape[0]
     head[H_GNSS_VAR:H_GNSS_VAR + 6] = gnss_var
+    head[H_ALIGN_GNSS] = 1.0 if align_gnss else 0.0
     states = []
     for p, stream, new in ((blocks[0], STREAM_IMU, new_imu_state),
                            (blocks[1], STREAM_GNSS, new_gnss_state),
@@ -160,7 +184,8 @@ def pack_ins(*, x0, seed_of, rng_seed, imu, gnss, baro, mag, ekf, gnss_var):
         else:
             st = np.zeros(0)
         states.append(st)
-    states.append(_aligned(blocks[4], float(blocks[0][IMU_G]), x0))
+    states.append(_aligned(blocks[4], float(blocks[0][IMU_G]), x0,
+                           _fix_error(head, blocks[1], states[1])))
     buf = np.zeros(NB)
     buf[B_VLAST:B_VLAST + 3] = np.asarray(x0, dtype=float)[3:6]
     states.append(buf)
@@ -171,15 +196,36 @@ def pack_ins(*, x0, seed_of, rng_seed, imu, gnss, baro, mag, ekf, gnss_var):
     return np.concatenate([head, *blocks]), np.concatenate(states)
 
 
-def _aligned(pe, g, x0):
-    """A filter state aligned at rest on the 12-state ``x0`` (module docstring)."""
+def _fix_error(head, pg, gnss_state):
+    """``(b0, sigma, floor variance)`` of the GNSS fix the position is aligned on, or None
+    (aligned on the true position)."""
+    if head[H_ALIGN_GNSS] == 0.0:
+        return None
+    return (np.array(gnss_state[GNSS_S_ERR:GNSS_S_ERR + 3]), np.array(pg[GNSS_SIGMA:GNSS_SIGMA + 3]),
+            np.array(head[H_GNSS_VAR:H_GNSS_VAR + 3]))
+
+
+def _aligned(pe, g, x0, fix=None):
+    """A filter state aligned at rest on the 12-state ``x0`` (module docstring); ``fix`` from
+    :func:`_fix_error`: the position on the GNSS fix instead."""
     x0 = np.asarray(x0, dtype=float)
     est = new_ekf_state(pe)
     phi, theta = x0[6], x0[7]
     # at rest: f = R^T g e_z, the third row of R times g
     accel0 = g * np.array([-math.sin(theta), math.sin(phi) * math.cos(theta),
                            math.cos(phi) * math.cos(theta)])
-    ekf_align_yaw(est, pe, accel0, float(x0[8]), x0[0:3].copy(), x0[3:6].copy(), 0.0)
+    pos0 = x0[0:3].copy() if fix is None else x0[0:3] + fix[0]
+    ekf_align_yaw(est, pe, accel0, float(x0[8]), pos0, x0[3:6].copy(), 0.0)
+    if fix is not None:
+        _, sigma, floor = fix
+        P = est[ES_P:ES_P + NE * NE].reshape((NE, NE))  # a view: written into est
+        gb = pe[EP_GB_ON] != 0.0
+        for i in range(3):
+            var = sigma[i] * sigma[i]
+            P[E_P + i, E_P + i] = var + floor[i]
+            if gb:
+                P[E_GB + i, E_GB + i] = var
+                P[E_P + i, E_GB + i] = P[E_GB + i, E_P + i] = -var
     return est
 
 
@@ -201,7 +247,9 @@ def episode_ins(insp, ins_st0, x0, rng_states, seed=None) -> np.ndarray:
                 rng_states[stream] = rng
     pe = p[int(p[H_EKF]):int(p[H_EKF]) + int(p[H_LEN_EKF])]
     pi = p[int(p[H_IMU]):int(p[H_IMU]) + int(p[H_LEN_IMU])]
-    st[int(p[H_S_EKF]):int(p[H_S_BUF])] = _aligned(pe, float(pi[IMU_G]), x0)
+    pg = p[int(p[H_GNSS]):int(p[H_GNSS]) + int(p[H_LEN_GNSS])]
+    sg = st[int(p[H_S_GNSS]):int(p[H_S_BARO])]
+    st[int(p[H_S_EKF]):int(p[H_S_BUF])] = _aligned(pe, float(pi[IMU_G]), x0, _fix_error(p, pg, sg))
     buf = np.zeros(NB)
     buf[B_VLAST:B_VLAST + 3] = np.asarray(x0, dtype=float)[3:6]
     st[int(p[H_S_BUF]):] = buf

@@ -30,6 +30,11 @@ Filter defaults derived from the sensor profiles (each can be given instead):
   the earth field of ``[sensors.mag]`` (``world.mag.earth_field``, the same ENU world frame);
 * delayed horizon: the GNSS latency (so fixes are fused at their time of validity).
 
+Alignment at t = 0 (``kernel.ins``): attitude from the accelerometer at rest and the true
+yaw; ``align_position = "truth"`` (default): the true position with ``init_pos_sd``;
+``"gnss"``: the GNSS fix of validity t = 0 (the truth plus the receiver's error then) with the
+receiver's sigma, as PX4's EKF2 takes its origin from GNSS (needs ``[sensors.gnss]``).
+
 Packs ``ins`` and ``ins_st0`` (``kernel.ins.pack_ins``; empty when off) and seeds the
 ``STREAM_IMU`` .. ``STREAM_MAG`` rows of ``rng_seed``.  Imports ``world`` (the suite's
 modules), ``estimation.pack_ekf``, ``kernel.ins`` and ``scenario.numbers``.
@@ -77,6 +82,7 @@ class EstimatorSpec(Spec):
     init_yaw_sd: Pos = 0.05
     init_gyro_bias_sd: Pos | None = None
     init_accel_bias_sd: Pos | None = None
+    align_position: Literal["truth", "gnss"] = "truth"
 
 
 def _packed(name: str, fn, **kw):
@@ -127,6 +133,9 @@ def pack(sc: Any, build: Build) -> dict[str, Any]:
     if se.kind != "suite":
         raise ValueError("estimator.kind: got 'ekf' without a sensor suite; expected "
                          "sensors.kind = 'suite' with at least [sensors.imu]")
+    if est.align_position == "gnss" and se.gnss is None:
+        raise ValueError("estimator.align_position: got 'gnss' without a GNSS receiver; expected "
+                         "a [sensors.gnss] section (or align_position = 'truth')")
     ts = float(sc.timing.ts_s)
     g = float(build.airframe.gravity_m_s2)
     imu_spec = se.imu or ImuSpec()
@@ -188,7 +197,7 @@ def pack(sc: Any, build: Build) -> dict[str, Any]:
     seed = sc.seed if se.seed is None else se.seed
     ins, ins_st0 = pack_ins(x0=build.fields["x0"], seed_of=lambda stream: seed,
                             rng_seed=build.fields["rng_seed"], imu=pi, gnss=pg, baro=pb, mag=pm,
-                            ekf=pe, gnss_var=gvar)
+                            ekf=pe, gnss_var=gvar, align_gnss=est.align_position == "gnss")
     return {"ins": ins, "ins_st0": ins_st0}
 
 
