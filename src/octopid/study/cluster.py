@@ -148,19 +148,27 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
             client.close()
         return
     log = logging.getLogger("distributed")
-    level = log.level
+    # tornado logs the client's futures that fail when a killed cluster's connections close
+    # ("Exception in callback ... CommClosedError"), possibly after this block has ended
+    loop_log = logging.getLogger("tornado.application")
+    levels = (log.level, loop_log.level)
     log.setLevel(logging.ERROR)  # as LocalCluster(silence_logs=ERROR) did in this process
     host = _Host(workers)
     ok = False
+    interrupted = False
     try:
         address = host.address()
         client = _quiet_client(lambda: Client(address, timeout="60s"))
         try:
             yield client
             ok = True
+        except KeyboardInterrupt:  # Ctrl-C or SIGTERM (commands.process.Interrupted)
+            interrupted = True
+            raise
         finally:
             if not ok:  # an error or a signal: the reconnection attempts are not news
                 log.setLevel(logging.CRITICAL)
+                loop_log.setLevel(logging.CRITICAL)
             with contextlib.suppress(Exception):
                 client.close(timeout=5 if ok else 0.5)
     finally:
@@ -168,4 +176,6 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
             host.close()
         else:  # every process of the cluster at once, also the workers still starting
             host.kill()
-        log.setLevel(level)
+        if not interrupted:  # an interrupted process exits: nothing it logs now is news
+            log.setLevel(levels[0])
+            loop_log.setLevel(levels[1])
