@@ -230,7 +230,7 @@ def _clamp_integral(cst, j, e, ts, ki, ilim):
     return ki * i
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def se3_step(s, ref, ctrl, cst, lim, mass, g, model, ts, u_out, gamma_out, att_out):
     """One control period of the geometric controller (module docstring, eq. (6)-(16)).
 

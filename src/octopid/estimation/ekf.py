@@ -144,7 +144,7 @@ EO_T = 38  # time the output is valid at, s
 EO_SIZE = 39
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -209,7 +209,7 @@ def ekf_align_yaw(state, params, accel_mean, yaw0, pos0, vel0, t0):
     state[ES_STATUS] = EKF_RUNNING
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def mag_yaw(params, phi, theta, field_body):
     """Yaw from a body-frame field vector after tilt compensation with ``phi``, ``theta``:
     ``h = Ry(theta) Rx(phi) m_b = Rz(psi)^T m_w``, so ``psi = angle(m_w) - angle(h)`` in the
@@ -240,7 +240,7 @@ def ekf_align(state, params, accel_mean, mag_mean, pos0, vel0, t0):
     ekf_align_yaw(state, params, accel_mean, mag_yaw(params, phi, theta, mag_mean), pos0, vel0, t0)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _finite_imu(dtheta, dvel, dt):
     ok = math.isfinite(dt) and dt > 0.0
     for i in range(3):
@@ -248,7 +248,7 @@ def _finite_imu(dtheta, dvel, dt):
     return ok
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_accumulate_imu(state, params, dtheta, dvel, dt, out7):
     """Add one IMU sample (delta angle ``dtheta``, delta velocity ``dvel``, body frame, over
     ``dt`` s) to the accumulator.  Returns True when a filter period is complete, with
@@ -298,7 +298,7 @@ def ekf_accumulate_imu(state, params, dtheta, dvel, dt, out7):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _predict_delayed(state, params, s):
     """Predict the delayed filter with the IMU slot at ``state[s:]``; False if the result was
     not finite or not positive definite (the state is then left as it was)."""
@@ -333,13 +333,15 @@ def _predict_delayed(state, params, s):
         for k in range(NX):
             x[k] = state[ES_XBACK + k]
         return False
-    P[:, :] = W0
+    for i in range(NE):  # a plain copy: numpy's slice assignment needs the runtime (NRT)
+        for j in range(NE):
+            P[i, j] = W0[i, j]
     state[ES_T] = state[s + 7]
     state[ES_N_PREDICT] += 1.0
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_predict(state, params, dtheta, dvel, dt):
     """One filter step with a filter-rate IMU delta (from :func:`ekf_accumulate_imu`): buffer it,
     predict the delayed filter with the oldest buffered delta once the horizon is full, fuse the
@@ -393,7 +395,7 @@ def ekf_predict(state, params, dtheta, dvel, dt):
     return int(state[ES_STATUS])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_step_imu(state, params, dtheta, dvel, dt):
     """:func:`ekf_accumulate_imu` and, when a filter period is complete, :func:`ekf_predict`.
     Returns True if a filter step ran."""
@@ -404,7 +406,7 @@ def ekf_step_imu(state, params, dtheta, dvel, dt):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_output(state, params, out):
     """The estimate of now into ``out`` (``EO_SIZE``, layout ``EO_*``): the output predictor's
     state advanced with the IMU samples accumulated since the last filter step; Euler angles
@@ -414,7 +416,7 @@ def ekf_output(state, params, out):
     ekf_output_sd(state, out)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_output_sd(state, out):
     """The 1-sigma entries ``EO_SD_*`` of :func:`ekf_output` (they change only when the
     covariance does: after a filter step or a fusion)."""
@@ -426,7 +428,7 @@ def ekf_output_sd(state, out):
         out[EO_SD_BA + i] = math.sqrt(max(0.0, state[ES_P + (E_BA + i) * (NE + 1)]))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_output_state(state, params, out):
     """:func:`ekf_output` without the 1-sigma entries (left as they are in ``out``)."""
     x = state[ES_SCR + SCR_XO : ES_SCR + SCR_XO + NX]  # scratch: no allocation per call

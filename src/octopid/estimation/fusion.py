@@ -125,7 +125,7 @@ FUSE_OK = 1
 FUSE_NOT_RUNNING = -1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def mark_diverged(state):
     """Set ``EKF_DIVERGED`` and the time it was found (first time only)."""
     if state[ES_STATUS] != EKF_DIVERGED:
@@ -133,7 +133,7 @@ def mark_diverged(state):
         state[ES_T_DIVERGED] = state[ES_TNOW]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _row(x, params, kind, i, h, R):
     """Row ``h`` of H and the predicted value of axis ``i`` of a measurement of type ``kind``."""
     for k in range(NE):
@@ -169,7 +169,7 @@ def _row(x, params, kind, i, h, R):
     return m2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def fuse_group(state, params, kind, z, rv, m):
     """Gate and fuse the ``m`` rows of one measurement of type ``kind`` (values ``z``,
     variances ``rv``) into the filter at its delayed horizon.  Returns ``FUSE_OK``,
@@ -208,7 +208,9 @@ def fuse_group(state, params, kind, z, rv, m):
         return FUSE_REJECTED
     for k in range(NX):
         state[ES_XBACK + k] = x[k]
-    Pb[:, :] = P
+    for i in range(NE):  # plain copies: numpy's slice assignment needs the runtime (NRT)
+        for j in range(NE):
+            Pb[i, j] = P[i, j]
     nis = 0.0
     ok = True
     for i in range(m):
@@ -229,7 +231,9 @@ def fuse_group(state, params, kind, z, rv, m):
     if not ok:
         for k in range(NX):
             x[k] = state[ES_XBACK + k]
-        P[:, :] = Pb
+        for i in range(NE):
+            for j in range(NE):
+                P[i, j] = Pb[i, j]
         mark_diverged(state)
         return FUSE_NOT_RUNNING
     state[c + C_FUSED] += 1.0
@@ -239,7 +243,7 @@ def fuse_group(state, params, kind, z, rv, m):
     return FUSE_OK
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_fuse_gnss(state, params, pos, vel, var_pos, var_vel):
     """Fuse a GNSS fix (world-frame position and velocity with per-axis variances) into the
     filter at its delayed horizon now, position first.  Returns the position result
@@ -253,7 +257,7 @@ def ekf_fuse_gnss(state, params, pos, vel, var_pos, var_vel):
     return a + 2 * b
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_fuse_baro(state, params, height):
     """Fuse a barometric height (m, world z) into the filter at its delayed horizon now."""
     if state[ES_STATUS] != EKF_RUNNING:  # leave the state (scratch too) untouched
@@ -265,17 +269,19 @@ def ekf_fuse_baro(state, params, height):
     return fuse_group(state, params, T_BARO, z, r, 1)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_fuse_mag(state, params, field_body):
     """Fuse a magnetometer field vector (body frame) into the filter at its delayed horizon."""
     if state[ES_STATUS] != EKF_RUNNING:  # leave the state (scratch too) untouched
         return FUSE_NOT_RUNNING
     r = state[ES_SCR + SCR_RV : ES_SCR + SCR_RV + 3]
-    r[:] = params[EP_MAG_SD] ** 2
+    v = params[EP_MAG_SD] ** 2
+    for i in range(3):
+        r[i] = v
     return fuse_group(state, params, T_MAG, field_body, r, 3)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _fuse_slot(state, params, kind, a, base):
     """Fuse the measurement stored at ``a[base:]`` (a slot without its time)."""
     if kind == T_GNSS_POS:  # a GNSS slot: pos, vel, var_pos, var_vel
@@ -286,7 +292,7 @@ def _fuse_slot(state, params, kind, a, base):
     return ekf_fuse_mag(state, params, a[base : base + 3])
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _push(state, params, kind, ring, slot, t_meas, vals, n):
     """Common logic of the ``ekf_push_*`` functions (module docstring)."""
     if state[ES_STATUS] != EKF_RUNNING:
@@ -316,7 +322,7 @@ def _push(state, params, kind, ring, slot, t_meas, vals, n):
     return PUSH_QUEUED
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_push_gnss(state, params, t_meas, pos, vel, var_pos, var_vel):
     """Hand a GNSS fix valid at ``t_meas`` to the filter (fused when the delayed horizon
     reaches it).  Returns a ``PUSH_*`` code."""
@@ -331,7 +337,7 @@ def ekf_push_gnss(state, params, t_meas, pos, vel, var_pos, var_vel):
     return _push(state, params, T_GNSS_POS, int(params[EP_OFF_GNSS]), GNSS_SLOT, t_meas, v, 12)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_push_baro(state, params, t_meas, height):
     """Hand a barometric height valid at ``t_meas`` to the filter."""
     if state[ES_STATUS] != EKF_RUNNING:
@@ -341,7 +347,7 @@ def ekf_push_baro(state, params, t_meas, height):
     return _push(state, params, T_BARO, int(params[EP_OFF_BARO]), BARO_SLOT, t_meas, v, 1)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ekf_push_mag(state, params, t_meas, field_body):
     """Hand a magnetometer field vector (body frame) valid at ``t_meas`` to the filter."""
     if state[ES_STATUS] != EKF_RUNNING:
@@ -352,7 +358,7 @@ def ekf_push_mag(state, params, t_meas, field_body):
     return _push(state, params, T_MAG, int(params[EP_OFF_MAG]), MAG_SLOT, t_meas, v, 3)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _drain(state, params, kind, ring, slot):
     K = int(params[EP_NMEAS])
     limit = state[ES_T] + 0.5 * params[EP_DT]
@@ -366,7 +372,7 @@ def _drain(state, params, kind, ring, slot):
         state[ring + RING_COUNT] -= 1.0
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def fuse_due(state, params):
     """Fuse every queued measurement whose time has reached the delayed horizon: GNSS, then
     baro, then magnetometer, each in time order."""

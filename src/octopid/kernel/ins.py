@@ -256,7 +256,7 @@ def episode_ins(insp, ins_st0, x0, rng_states, seed=None) -> np.ndarray:
     return st
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def ins_step(i, ts, insp, ins, rng, s, s_meas):
     """Sample the suite at control step ``i``, run the filter, write the controller's 12-state
     into ``s_meas``; returns the filter status (module docstring).  ``rng`` is the flight's

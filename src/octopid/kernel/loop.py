@@ -46,7 +46,6 @@ from ..world.ground import GROUND_CRASHED, ground_contact
 from ..world.rng import STREAM_SENSORS, STREAM_WIND
 from ..world.sensors import sense_state
 from ..world.wind import W_TURB, wind_advance_at, wind_sample
-from .borrow import borrow
 from .inflight import _accumulate
 from .ins import EKF_DIVERGED, ins_log_row, ins_step
 from .spec import control_law, when
@@ -72,12 +71,14 @@ from .work import (
 __all__ = ["run_steps", "divergence_check"]
 
 
-# The step functions take plain arrays, not the Bundle / Work tuples, and the kernels pass
-# them borrowed views (``kernel.borrow.borrow``): numba reference-counts an array each time a
-# function takes it out of a tuple or receives it (an atomic increment and decrement), and
-# that cost more than the arithmetic (measured: 776 against 244 ns per RK4 period; 43
-# against 14 ns per PID update).  So the kernels take the tuples apart once per call,
-# before the loop, and the loop body calls these steps with the borrowed arrays.
+# The step functions take plain arrays, not the Bundle / Work tuples, and they and this loop
+# are compiled without numba's reference counting (``_nrt=False``: none of them allocates).
+# numba reference-counts an array each time a function takes it out of a tuple or receives
+# it; even on a borrowed view (``kernel.borrow.borrow``, no owner) each count is a call into
+# the runtime, and those calls and the register spills around them cost more than the
+# arithmetic (the cascade: 203 against 112 ns per call with the classic PIDs, 479 against
+# 263 ns with the Expert PID; docs/architecture.md).  So the kernels take the tuples apart
+# once per call, before the loop, and the loop body calls these steps with the arrays.
 
 
 # What is compiled where (compile seconds against step nanoseconds, docs/architecture.md):
@@ -87,7 +88,7 @@ __all__ = ["run_steps", "divergence_check"]
 # pay one call per use.  Only the few-line steps are inlined.
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _faults(t, fp, applied, health, stuck, w_now, plant0, plant, iv):
     """Apply the rotor faults due at ``t`` to the true plant; update the mixer's knowledge."""
     iv[IV_DETECTED] = faults_update(fp, t, applied, health, stuck, w_now)
@@ -119,37 +120,37 @@ def _control(spec, i, ts, traj, plant, model, allocs, alloc_mode, par, lim, ff, 
     fv[FV_F_CMD] = f_cmd
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _wind_sample(wp, ws, t, wind):
     wind_sample(wp, ws, t, wind)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _wind_advance(wp, ws, rng, s):
     wind_advance_at(wp, ws, rng, s)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _sense_state(sp, ss, rng, s, s_meas):
     sense_state(sp, ss, rng, s, s_meas)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _ins_log_row(ins, insp, row):
     ins_log_row(ins, insp, row)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _aero_sums(aero, w_drag, a6):
     aero_sums(aero, w_drag, a6)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _accumulate_step(acc, t, ts, s, ref, flags, st, w_cmd, thrust, ctrl_kind, par):
     _accumulate(acc, t, ts, s, ref, flags, st, w_cmd, thrust, ctrl_kind, par)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _reference(traj, t, ref):
     reference_into(traj, t, ref)
 
@@ -162,13 +163,12 @@ def _ins_diverged(i, ts, insp, ins, rng, s, s_est):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _rotor_wrench(i, ts, plant, w_cmd, stuck, health, w_phys, w_drag, fv):
+def _rotor_wrench(i, ts, plant, w_cmd, stuck, w_phys, fv):
     """The speeds the rotors are commanded to through the ESCs (``dynamics.esc_command``: their
     update rate and resolution; a stuck rotor holds its speed) and the wrench they produce
     on the true plant, into ``fv``."""
     for k in range(w_cmd.shape[0]):
         w_phys[k] = esc_command(plant, i, ts, w_cmd[k], w_phys[k]) if math.isnan(stuck[k]) else stuck[k]
-        w_drag[k] = math.sqrt(health[k]) * w_phys[k]
     f, tx, ty, tz = wrench_of_speeds(plant, w_phys)
     fv[FV_F] = f
     fv[FV_TX] = tx
@@ -213,20 +213,22 @@ def _const_substep(spec, s, f, tx, ty, tz, plant, h, s_next, k1, k2, k3, k4, tmp
         rk4_const(s, f, tx, ty, tz, plant, h, s_next, k1, k2, k3, k4, tmp)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _crashed(ground, s):
     return ground_contact(ground, s) == GROUND_CRASHED
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _physics(spec, i, ts, substeps, plant, aero, wind, ground, s, w, w_phys, w_drag, fv, s_next,
-             w_next, k1, k2, k3, k4, tmp, wbuf, a6):
+def _physics(spec, i, ts, substeps, plant, aero, wind, ground, s, w, w_phys, w_drag, health, fv,
+             s_next, w_next, k1, k2, k3, k4, tmp, wbuf, a6):
     """Advance the plant over control period ``i`` with the rotor commands and the wind held,
     then the ground contact after every substep.  Returns the status (a crash ends it)."""
     h = ts / substeps
     has_ground = ground.shape[0] > 0
     lag = motor_dynamics_on(plant)
     if aero[AE_ON] != 0.0:  # the rotor speeds are held over the period: their drag sums too
+        for k in range(w_phys.shape[0]):  # the speeds the rotor drag sees (only the drag reads them)
+            w_drag[k] = math.sqrt(health[k]) * w_phys[k]
         when(spec, "aero", _aero_sums, (aero, w_drag, a6))
     f = fv[FV_F]
     tx = fv[FV_TX]
@@ -247,7 +249,7 @@ def _physics(spec, i, ts, substeps, plant, aero, wind, ground, s, w, w_phys, w_d
     return ST_OK
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _log_row(i, ts, s, ref, att, u, st, gamma, w_cmd, iv, fv, l_t, l_state, l_ref, l_u,
              l_moments, l_thrust_cmd, l_thrust_sat, l_thrust, l_rotor_speed, l_sat, l_rule):
     l_t[i] = i * ts
@@ -273,7 +275,7 @@ def _log_row(i, ts, s, ref, att, u, st, gamma, w_cmd, iv, fv, l_t, l_state, l_re
     l_sat[i] = iv[IV_FLAGS]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def run_steps(spec, b, wk, lg, acc, i_end):
     """Advance a flight from step ``wk.iv[IV_STEP]`` up to (excluding) ``i_end``.
 
@@ -290,82 +292,82 @@ def run_steps(spec, b, wk, lg, acc, i_end):
     ``wk.iv[IV_STEP]`` is the number of rows; on a crash the last row is the step before
     it and ``wk.s`` the state at touchdown.
     """
-    # the tuples taken apart once, as borrowed views (see the note above _control)
+    # the tuples taken apart once (see the note above _faults)
     ts = b.ts
     substeps = b.substeps
     n_steps = b.n_steps
-    traj = borrow(b.traj)
-    plant0 = borrow(b.plant)
-    model = borrow(b.model)
-    allocs = borrow(b.allocs)
+    traj = b.traj
+    plant0 = b.plant
+    model = b.model
+    allocs = b.allocs
     alloc_mode = b.alloc_mode
     ctrl_kind = b.ctrl_kind
-    par = borrow(b.par)
-    lim = borrow(b.lim)
-    ff = borrow(b.ff)
-    ctrl = borrow(b.ctrl)
-    wp = borrow(b.wind)
-    aero = borrow(b.aero)
-    sp = borrow(b.sensors)
-    insp = borrow(b.ins)
-    fp = borrow(b.faults)
-    ground = borrow(b.ground)
+    par = b.par
+    lim = b.lim
+    ff = b.ff
+    ctrl = b.ctrl
+    wp = b.wind
+    aero = b.aero
+    sp = b.sensors
+    insp = b.ins
+    fp = b.faults
+    ground = b.ground
     max_tilt = b.max_tilt_rad
     max_pos_err = b.max_position_error_m
-    s = borrow(wk.s)
-    w = borrow(wk.w)
-    st = borrow(wk.st)
-    cst = borrow(wk.cst)
-    s_meas = borrow(wk.s_meas)
-    ref = borrow(wk.ref)
-    u = borrow(wk.u)
-    gamma = borrow(wk.gamma)
-    att = borrow(wk.att)
-    w_cmd = borrow(wk.w_cmd)
-    w_phys = borrow(wk.w_phys)
-    w_drag = borrow(wk.w_drag)
-    plant = borrow(wk.plant)
-    health = borrow(wk.health)
-    stuck = borrow(wk.stuck)
-    applied = borrow(wk.applied)
-    wind = borrow(wk.wind)
-    ws = borrow(wk.ws)
-    ss = borrow(wk.ss)
-    ins = borrow(wk.ins)
-    rng = borrow(wk.rng)
+    s = wk.s
+    w = wk.w
+    st = wk.st
+    cst = wk.cst
+    s_meas = wk.s_meas
+    ref = wk.ref
+    u = wk.u
+    gamma = wk.gamma
+    att = wk.att
+    w_cmd = wk.w_cmd
+    w_phys = wk.w_phys
+    w_drag = wk.w_drag
+    plant = wk.plant
+    health = wk.health
+    stuck = wk.stuck
+    applied = wk.applied
+    wind = wk.wind
+    ws = wk.ws
+    ss = wk.ss
+    ins = wk.ins
+    rng = wk.rng
     rng_wind = rng[STREAM_WIND]
     rng_sensors = rng[STREAM_SENSORS]
-    iv = borrow(wk.iv)
-    fv = borrow(wk.fv)
-    s_next = borrow(wk.s_next)
-    w_next = borrow(wk.w_next)
-    k1 = borrow(wk.k1)
-    k2 = borrow(wk.k2)
-    k3 = borrow(wk.k3)
-    k4 = borrow(wk.k4)
-    tmp = borrow(wk.tmp)
-    a6 = borrow(wk.a6)
-    s1 = borrow(wk.s1)
-    s2 = borrow(wk.s2)
-    s3 = borrow(wk.s3)
-    wbuf = borrow(wk.wbuf)
-    l_t = borrow(lg.t)
-    l_state = borrow(lg.state)
-    l_ref = borrow(lg.ref)
-    l_u = borrow(lg.u)
-    l_moments = borrow(lg.moments)
-    l_thrust_cmd = borrow(lg.thrust_cmd)
-    l_thrust_sat = borrow(lg.thrust_sat)
-    l_thrust = borrow(lg.thrust)
-    l_rotor_speed = borrow(lg.rotor_speed)
-    l_sat = borrow(lg.sat)
-    l_rule = borrow(lg.rule)
-    l_wind = borrow(lg.wind)
-    l_measured = borrow(lg.measured)
-    l_health = borrow(lg.health)
-    l_estimate = borrow(lg.estimate)
+    iv = wk.iv
+    fv = wk.fv
+    s_next = wk.s_next
+    w_next = wk.w_next
+    k1 = wk.k1
+    k2 = wk.k2
+    k3 = wk.k3
+    k4 = wk.k4
+    tmp = wk.tmp
+    a6 = wk.a6
+    s1 = wk.s1
+    s2 = wk.s2
+    s3 = wk.s3
+    wbuf = wk.wbuf
+    l_t = lg.t
+    l_state = lg.state
+    l_ref = lg.ref
+    l_u = lg.u
+    l_moments = lg.moments
+    l_thrust_cmd = lg.thrust_cmd
+    l_thrust_sat = lg.thrust_sat
+    l_thrust = lg.thrust
+    l_rotor_speed = lg.rotor_speed
+    l_sat = lg.sat
+    l_rule = lg.rule
+    l_wind = lg.wind
+    l_measured = lg.measured
+    l_health = lg.health
+    l_estimate = lg.estimate
     logging = l_t.shape[0] > 0
-    acc_v = borrow(acc)
+    acc_v = acc
     accumulating = acc_v.shape[0] > 0
     has_faults = fp.shape[0] > 0
     has_wind = wp.shape[0] > 0
@@ -392,7 +394,7 @@ def run_steps(spec, b, wk, lg, acc, i_end):
             ins_ok = not when(spec, "ins", _ins_diverged, (i, ts, insp, ins, rng, s, s_meas))
         _control(spec, i, ts, traj, plant, model, allocs, alloc_mode, par, lim, ff, ctrl,
                  sm, st, cst, ref, u, gamma, att, w_cmd, iv, fv, s1, s2, s3)
-        _rotor_wrench(i, ts, plant, w_cmd, stuck, health, w_phys, w_drag, fv)
+        _rotor_wrench(i, ts, plant, w_cmd, stuck, w_phys, fv)
         if logging:
             _log_row(i, ts, s, ref, att, u, st, gamma, w_cmd, iv, fv, l_t, l_state, l_ref, l_u,
                      l_moments, l_thrust_cmd, l_thrust_sat, l_thrust, l_rotor_speed, l_sat,
@@ -417,7 +419,7 @@ def run_steps(spec, b, wk, lg, acc, i_end):
         fv[FV_T_END] = t
         if status == ST_OK and i < n_steps:
             status = _physics(spec, i, ts, substeps, plant, aero, wind, ground, s, w, w_phys,
-                              w_drag, fv, s_next, w_next, k1, k2, k3, k4, tmp, wbuf, a6)
+                              w_drag, health, fv, s_next, w_next, k1, k2, k3, k4, tmp, wbuf, a6)
             if has_wind and wp[W_TURB] != 0.0:
                 when(spec, "wind", _wind_advance, (wp, ws, rng_wind, s))
         if status != ST_OK:

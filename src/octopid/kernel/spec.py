@@ -76,6 +76,17 @@ def spec_of(b) -> KernelSpec:
     own data at run time (an empty wind vector, a zero motor time constant), the spec only
     decides what is compiled.
     """
+    if np.ndim(b.ctrl_kind) == 0 and b.plant.ndim == 1:  # one flight: no array reductions
+        return KernelSpec(
+            controller=int(b.ctrl_kind),
+            faults=b.faults.shape[0] > 0,
+            wind=b.wind.shape[-1] > 0,
+            aero=b.aero.shape[0] > AE_ON and bool(b.aero[AE_ON] != 0.0),
+            lag=bool(b.plant[P_MOTOR_DYN] != 0.0),
+            ground=b.ground.shape[-1] > 0,
+            state_sensors=b.sensors.shape[-1] > 0,
+            ins=b.ins.shape[-1] > 0,
+        )
     aero = np.atleast_2d(b.aero)
     plant = np.atleast_2d(b.plant)
     kinds = np.unique(np.asarray(b.ctrl_kind))

@@ -14,6 +14,7 @@ reference and drag sizes) and the bundle.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
 
 import numpy as np
@@ -129,6 +130,9 @@ LOG_LAYOUT = (("t", (), np.float64, None), ("state", (12,), np.float64, None),
                ("estimate", (NEST,), np.float64, "ins"))
 
 
+_ITEMSIZE = {dt: np.dtype(dt).itemsize for _, _, dt, _ in LOG_LAYOUT}
+
+
 def _row_shape(shape, n_rotors):
     return tuple(n_rotors if d == "n" else d for d in shape)
 
@@ -171,7 +175,8 @@ def log_buffers(N: int, n_rotors: int, features=()) -> Logs:
     """
     shapes = [(name, (N if feat is None or feat in features else 0, *_row_shape(sh, n_rotors)),
                dt) for name, sh, dt, feat in LOG_LAYOUT]
-    sizes = [int(np.prod(shape)) * np.dtype(dt).itemsize for _, shape, dt in shapes]
+    # math.prod, not np.prod: a flight's fixed cost is part of a short run's rate (issue 22)
+    sizes = [math.prod(shape) * _ITEMSIZE[dt] for _, shape, dt in shapes]
     offsets = []
     total = 0
     for size in sizes:

@@ -227,7 +227,7 @@ def faults_update(fp, t, applied, health, stuck_speed, w_current):
     return known
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _plant_speeds(health, stuck_speed, w_cmd, out):
     """Speeds the physics sees: ``sqrt(health) * (stuck speed or commanded speed)``."""
     for k in range(w_cmd.shape[0]):

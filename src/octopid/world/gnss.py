@@ -253,7 +253,7 @@ def _in_outage(params, t):
     return False
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def gnss_sample(params, state, rng, step, s, out):
     """GNSS output at control step ``step`` (``t = step ts``) into ``out`` (``GNSS_OUT_SIZE``).
 

@@ -373,7 +373,7 @@ def _imu_axis(params, state, rng, blk, j, x0, x1, x2, nsat):
     return nsat
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def imu_sample(params, state, rng, step, s, acc_world, out):
     """IMU output at control step ``step`` (``t = step ts``) into ``out`` (``IMU_OUT_SIZE``).
 

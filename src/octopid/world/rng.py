@@ -155,7 +155,7 @@ def _uniform(st):
     return float(_next_u64(st) >> _U11) * _TWO_M53
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _normal_tail(st):
     """``R + a`` with ``a`` from the normal's tail beyond R (Marsaglia's rejection)."""
     while True:
@@ -184,13 +184,13 @@ def _normal(st):
             return -x if negative else x
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _fill_uniform(st, out):
     for i in range(out.shape[0]):
         out[i] = _uniform(st)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _fill_normal(st, out):
     for i in range(out.shape[0]):
         out[i] = _normal(st)

@@ -493,7 +493,7 @@ def _coefficients(r, order):
     return (e, 0.0, r * e, e, g00, 0.0, g10, math.sqrt(max(q11 - g10 * g10, 0.0)))
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", _nrt=False)
 def _coefficients_into(r, order, out8):
     c = _coefficients(r, order)
     for j in range(8):
