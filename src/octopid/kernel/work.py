@@ -14,6 +14,7 @@ reference and drag sizes) and the bundle.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import NamedTuple
 
@@ -173,19 +174,25 @@ def log_buffers(N: int, n_rotors: int, features=()) -> Logs:
     cost about 15 % of a 60 s run's time (measured: 1.39 versus 1.65 M steps/s).  A log
     whose feature is not in ``features`` has zero rows.
     """
-    shapes = [(name, (N if feat is None or feat in features else 0, *_row_shape(sh, n_rotors)),
-               dt) for name, sh, dt, feat in LOG_LAYOUT]
-    # math.prod, not np.prod: a flight's fixed cost is part of a short run's rate (issue 22)
-    sizes = [math.prod(shape) * _ITEMSIZE[dt] for _, shape, dt in shapes]
-    offsets = []
-    total = 0
-    for size in sizes:
-        offsets.append(total)
-        total += -(-size // 64) * 64  # 64-byte aligned starts
+    layout, total = _log_layout(N, n_rotors, frozenset(features))
     block = np.empty(total + 64, dtype=np.uint8)
     base = (-block.ctypes.data) % 64
-    return Logs(**{name: block[base + off: base + off + size].view(dt).reshape(shape)
-                   for (name, shape, dt), off, size in zip(shapes, offsets, sizes, strict=True)})
+    return Logs(**{name: np.ndarray(shape, dt, buffer=block, offset=base + off)
+                   for name, shape, dt, off in layout})
+
+
+@functools.lru_cache(maxsize=64)
+def _log_layout(N: int, n_rotors: int, features: frozenset):
+    """``([(name, shape, dtype, byte offset)], total bytes)`` of
+    :func:`log_buffers` (computed once per size: a flight's fixed cost is part of a short
+    run's rate, issue 22)."""
+    layout = []
+    total = 0
+    for name, sh, dt, feat in LOG_LAYOUT:
+        shape = (N if feat is None or feat in features else 0, *_row_shape(sh, n_rotors))
+        layout.append((name, shape, np.dtype(dt), total))
+        total += -(-math.prod(shape) * _ITEMSIZE[dt] // 64) * 64  # 64-byte aligned starts
+    return tuple(layout), total
 
 
 # --------------------------------------------------------------------------------------------

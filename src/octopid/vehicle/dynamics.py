@@ -236,18 +236,26 @@ def motor_speed(w0, wc, t, tau_up, tau_down, accel):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _motor_half_full(w0, wc, dt, tau_up, tau_down, accel):
+def _motor_half_full(w0, wc, dt, tau_up, tau_down, accel, e_up, e_down):
     """The rotor speed at ``dt / 2`` and ``dt`` (:func:`motor_speed`); the symmetric lag
     without acceleration limit keeps the rounding of the single-lag model this replaced
-    (``e_full = e_half^2``)."""
+    (``e_full = e_half^2``), with ``e_up``, ``e_down`` = ``exp(-dt / (2 tau))`` of the
+    spin-up and spin-down time constants (:func:`_half_decay`, once per step for all rotors)."""
     if accel > 0.0:
         return (motor_speed(w0, wc, 0.5 * dt, tau_up, tau_down, accel),
                 motor_speed(w0, wc, dt, tau_up, tau_down, accel))
-    tau = tau_up if wc > w0 else tau_down
+    up = wc > w0
+    tau = tau_up if up else tau_down
     if tau > 0.0:
-        e_half = math.exp(-0.5 * dt / tau)
+        e_half = e_up if up else e_down
         return wc + (w0 - wc) * e_half, wc + (w0 - wc) * (e_half * e_half)
     return wc, wc
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _half_decay(dt, tau):
+    """``exp(-0.5 dt / tau)`` (0 for ``tau <= 0``: not used then)."""
+    return math.exp(-0.5 * dt / tau) if tau > 0.0 else 0.0
 
 
 @njit(cache=True, error_model="numpy", _nrt=False)
@@ -265,8 +273,10 @@ def rk4_lag_aero(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf,
     tau_down = plant[P_TAU_DOWN]
     accel = plant[P_ACCEL_MAX]
     wr0 = wrench_of_speeds(plant, w0)  # before w_out is written: w_out may be w0 itself
+    e_up = _half_decay(dt, tau_up)  # the same value for every rotor: computed once
+    e_down = _half_decay(dt, tau_down)
     for k in range(n):
-        wh, wf = _motor_half_full(w0[k], w_cmd[k], dt, tau_up, tau_down, accel)
+        wh, wf = _motor_half_full(w0[k], w_cmd[k], dt, tau_up, tau_down, accel, e_up, e_down)
         wbuf[k] = wh
         w_out[k] = wf
     _rk4(s, wr0, wrench_of_speeds(plant, wbuf), wrench_of_speeds(plant, w_out), plant, dt, out,
