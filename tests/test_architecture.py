@@ -23,7 +23,7 @@ PKG = Path(octopid.__file__).resolve().parent
 
 #: the layers, bottom first; a name is a top-level module or package of ``octopid``
 LAYERS: tuple[tuple[str, ...], ...] = (
-    ("_numba_cache", "_moved", "validate", "flags", "memory", "jsonable"),  # foundation
+    ("_numba_cache", "_moved", "validate", "flags", "memory", "jsonable", "jit"),  # foundation
     ("world",),  # wind, aero, sensors, faults, ground, rng
     ("vehicle",),  # airframe, dynamics, allocation
     ("estimation",),  # the state estimator

@@ -47,8 +47,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from ..jit import step_jit
 from .layout import (
     E_BA,
     E_BG,
@@ -73,7 +72,7 @@ from .layout import (
 )
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def quat_mul(a0, a1, a2, a3, b0, b1, b2, b3):
     """Hamilton product ``a (x) b`` (Solà Sec. 1.2.2), as a 4-tuple."""
     return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
@@ -82,7 +81,7 @@ def quat_mul(a0, a1, a2, a3, b0, b1, b2, b3):
             a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def quat_exp(v0, v1, v2):
     """``Exp(v)`` of a rotation vector (Solà Sec. 2.4, the capitalised exponential map), as a 4-tuple."""
     ang = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
@@ -92,7 +91,7 @@ def quat_exp(v0, v1, v2):
     return (math.cos(0.5 * ang), s * v0, s * v1, s * v2)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def quat_log(q0, q1, q2, q3):
     """``Log(q)``: the rotation vector of a unit quaternion (Solà Sec. 2.4), as a 3-tuple."""
     if q0 < 0.0:
@@ -104,7 +103,7 @@ def quat_log(q0, q1, q2, q3):
     return (s * q1, s * q2, s * q3)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def quat_to_rot(q0, q1, q2, q3, R):
     """Rotation matrix of a unit quaternion into ``R`` (3x3; Solà Sec. 2.4)."""
     R[0, 0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
@@ -118,7 +117,7 @@ def quat_to_rot(q0, q1, q2, q3, R):
     R[2, 2] = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def euler_to_quat(phi, theta, psi):
     """Quaternion of ``R = Rz(psi) Ry(theta) Rx(phi)`` (the 12-state's ZYX angles)."""
     cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
@@ -130,7 +129,7 @@ def euler_to_quat(phi, theta, psi):
             sy * cp * cr - cy * sp * sr)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def quat_to_euler(q0, q1, q2, q3):
     """ZYX angles ``(phi, theta, psi)`` of ``R(q) = Rz(psi) Ry(theta) Rx(phi)``."""
     r20 = 2.0 * (q1 * q3 - q0 * q2)
@@ -141,7 +140,7 @@ def quat_to_euler(q0, q1, q2, q3):
     return (math.atan2(r21, r22), -math.asin(min(1.0, max(-1.0, r20))), math.atan2(r10, r00))
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def nominal_step(x, dth0, dth1, dth2, dv0, dv1, dv2, dt, g, R):
     """Advance the nominal state ``x`` (NX) by one IMU delta (Solà eq. (260)); ``R`` is a 3x3
     scratch that receives ``R(q)`` at the start of the step.  Returns the bias-corrected delta
@@ -169,7 +168,7 @@ def nominal_step(x, dth0, dth1, dth2, dv0, dv1, dv2, dt, g, R):
     return a0, a1, a2, b0, b1, b2
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _f_left(M, out, dt, A, B, C, n0, n1, n2):
     """``out = F_x M`` for 15x15 ``M`` with the blocks ``A = -R [b]x`` (dv, dtheta),
     ``B = -R dt`` (dv, db_a), ``C = R(a)^T`` (dtheta, dtheta); ``dt`` on (dp, dv) and ``-dt``
@@ -191,7 +190,7 @@ def _f_left(M, out, dt, A, B, C, n0, n1, n2):
         out[E_GB + 2, j] = n2 * M[E_GB + 2, j]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def covariance_step(P, out, W, ABC, params, R, a0, a1, a2, b0, b1, b2, dt):
     """``out = F_x P F_x^T + Q`` (Solà eqs. (268)-(271)), symmetrised; ``W`` is a 15x15 scratch,
     ``ABC`` a 3x3x3 scratch for the blocks of ``F_x``, and ``R`` holds ``R(q)`` at the start of
@@ -235,7 +234,7 @@ def covariance_step(P, out, W, ABC, params, R, a0, a1, a2, b0, b1, b2, dt):
     symmetrise(out)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def gnss_error_decay(params, dt):
     """``a_n = exp(-dt / tau)`` per axis of the GNSS error state (0 for tau = 0: white; 1 with
     the augmentation off), as a 3-tuple."""
@@ -246,7 +245,7 @@ def gnss_error_decay(params, dt):
             math.exp(-dt / t2) if t2 > 0.0 else 0.0)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def symmetrise(P):
     for i in range(NE):
         for j in range(i + 1, NE):
@@ -255,7 +254,7 @@ def symmetrise(P):
             P[j, i] = m
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def finite_positive_diagonal(P, eps):
     """True if every entry of ``P`` is finite and every variance ``> eps`` (the O(n^2) test
     run after every prediction; the Cholesky test :func:`positive_definite` every
@@ -269,7 +268,7 @@ def finite_positive_diagonal(P, eps):
     return True
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def positive_definite(P, L, eps):
     """True if ``P`` is finite and its Cholesky factorisation (into the scratch ``L``) has
     every pivot ``> eps``."""
@@ -293,7 +292,7 @@ def positive_definite(P, L, eps):
     return True
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def innovation_variance(P, h, r):
     """``S = h P h^T + r`` for a row ``h`` (15)."""
     s = r
@@ -307,7 +306,7 @@ def innovation_variance(P, h, r):
     return s
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def scalar_update(x, P, h, nu, r, u, dx):
     """Fuse one scalar innovation ``nu`` with row ``h`` and variance ``r`` into the nominal
     state ``x`` and covariance ``P`` (Solà eqs. (272)-(287), module docstring); ``u`` and
@@ -340,7 +339,7 @@ def scalar_update(x, P, h, nu, r, u, dx):
     return S, nu * nu * inv
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def inject_and_reset(x, P, dx):
     """Add the error ``dx`` (15) to the nominal state (Solà eq. (282)) and apply the reset
     Jacobian ``G`` (eqs. (284)-(287)) to ``P``."""

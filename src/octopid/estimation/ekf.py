@@ -49,6 +49,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..jit import step_jit
 from .core import (
     covariance_step,
     euler_to_quat,
@@ -144,7 +145,7 @@ EO_T = 38  # time the output is valid at, s
 EO_SIZE = 39
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -209,7 +210,7 @@ def ekf_align_yaw(state, params, accel_mean, yaw0, pos0, vel0, t0):
     state[ES_STATUS] = EKF_RUNNING
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def mag_yaw(params, phi, theta, field_body):
     """Yaw from a body-frame field vector after tilt compensation with ``phi``, ``theta``:
     ``h = Ry(theta) Rx(phi) m_b = Rz(psi)^T m_w``, so ``psi = angle(m_w) - angle(h)`` in the
@@ -240,7 +241,7 @@ def ekf_align(state, params, accel_mean, mag_mean, pos0, vel0, t0):
     ekf_align_yaw(state, params, accel_mean, mag_yaw(params, phi, theta, mag_mean), pos0, vel0, t0)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _finite_imu(dtheta, dvel, dt):
     ok = math.isfinite(dt) and dt > 0.0
     for i in range(3):
@@ -248,7 +249,7 @@ def _finite_imu(dtheta, dvel, dt):
     return ok
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_accumulate_imu(state, params, dtheta, dvel, dt, out7):
     """Add one IMU sample (delta angle ``dtheta``, delta velocity ``dvel``, body frame, over
     ``dt`` s) to the accumulator.  Returns True when a filter period is complete, with
@@ -298,7 +299,7 @@ def ekf_accumulate_imu(state, params, dtheta, dvel, dt, out7):
     return True
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _predict_delayed(state, params, s):
     """Predict the delayed filter with the IMU slot at ``state[s:]``; False if the result was
     not finite or not positive definite (the state is then left as it was)."""
@@ -341,7 +342,7 @@ def _predict_delayed(state, params, s):
     return True
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_predict(state, params, dtheta, dvel, dt):
     """One filter step with a filter-rate IMU delta (from :func:`ekf_accumulate_imu`): buffer it,
     predict the delayed filter with the oldest buffered delta once the horizon is full, fuse the
@@ -395,7 +396,7 @@ def ekf_predict(state, params, dtheta, dvel, dt):
     return int(state[ES_STATUS])
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_step_imu(state, params, dtheta, dvel, dt):
     """:func:`ekf_accumulate_imu` and, when a filter period is complete, :func:`ekf_predict`.
     Returns True if a filter step ran."""
@@ -406,7 +407,7 @@ def ekf_step_imu(state, params, dtheta, dvel, dt):
     return True
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_output(state, params, out):
     """The estimate of now into ``out`` (``EO_SIZE``, layout ``EO_*``): the output predictor's
     state advanced with the IMU samples accumulated since the last filter step; Euler angles
@@ -416,7 +417,7 @@ def ekf_output(state, params, out):
     ekf_output_sd(state, out)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_output_sd(state, out):
     """The 1-sigma entries ``EO_SD_*`` of :func:`ekf_output` (they change only when the
     covariance does: after a filter step or a fusion)."""
@@ -428,7 +429,7 @@ def ekf_output_sd(state, out):
         out[EO_SD_BA + i] = math.sqrt(max(0.0, state[ES_P + (E_BA + i) * (NE + 1)]))
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_output_state(state, params, out):
     """:func:`ekf_output` without the 1-sigma entries (left as they are in ``out``)."""
     x = state[ES_SCR + SCR_XO : ES_SCR + SCR_XO + NX]  # scratch: no allocation per call

@@ -45,8 +45,7 @@ from __future__ import annotations
 
 import math
 
-from numba import njit
-
+from ..jit import step_jit
 from .core import innovation_variance, quat_to_rot, scalar_update
 from .layout import (
     BARO_SLOT,
@@ -125,7 +124,7 @@ FUSE_OK = 1
 FUSE_NOT_RUNNING = -1
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def mark_diverged(state):
     """Set ``EKF_DIVERGED`` and the time it was found (first time only)."""
     if state[ES_STATUS] != EKF_DIVERGED:
@@ -133,7 +132,7 @@ def mark_diverged(state):
         state[ES_T_DIVERGED] = state[ES_TNOW]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _row(x, params, kind, i, h, R):
     """Row ``h`` of H and the predicted value of axis ``i`` of a measurement of type ``kind``."""
     for k in range(NE):
@@ -169,7 +168,7 @@ def _row(x, params, kind, i, h, R):
     return m2
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def fuse_group(state, params, kind, z, rv, m):
     """Gate and fuse the ``m`` rows of one measurement of type ``kind`` (values ``z``,
     variances ``rv``) into the filter at its delayed horizon.  Returns ``FUSE_OK``,
@@ -243,7 +242,7 @@ def fuse_group(state, params, kind, z, rv, m):
     return FUSE_OK
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_fuse_gnss(state, params, pos, vel, var_pos, var_vel):
     """Fuse a GNSS fix (world-frame position and velocity with per-axis variances) into the
     filter at its delayed horizon now, position first.  Returns the position result
@@ -257,7 +256,7 @@ def ekf_fuse_gnss(state, params, pos, vel, var_pos, var_vel):
     return a + 2 * b
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_fuse_baro(state, params, height):
     """Fuse a barometric height (m, world z) into the filter at its delayed horizon now."""
     if state[ES_STATUS] != EKF_RUNNING:  # leave the state (scratch too) untouched
@@ -269,7 +268,7 @@ def ekf_fuse_baro(state, params, height):
     return fuse_group(state, params, T_BARO, z, r, 1)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_fuse_mag(state, params, field_body):
     """Fuse a magnetometer field vector (body frame) into the filter at its delayed horizon."""
     if state[ES_STATUS] != EKF_RUNNING:  # leave the state (scratch too) untouched
@@ -281,7 +280,7 @@ def ekf_fuse_mag(state, params, field_body):
     return fuse_group(state, params, T_MAG, field_body, r, 3)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _fuse_slot(state, params, kind, a, base):
     """Fuse the measurement stored at ``a[base:]`` (a slot without its time)."""
     if kind == T_GNSS_POS:  # a GNSS slot: pos, vel, var_pos, var_vel
@@ -292,7 +291,7 @@ def _fuse_slot(state, params, kind, a, base):
     return ekf_fuse_mag(state, params, a[base : base + 3])
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _push(state, params, kind, ring, slot, t_meas, vals, n):
     """Common logic of the ``ekf_push_*`` functions (module docstring)."""
     if state[ES_STATUS] != EKF_RUNNING:
@@ -322,7 +321,7 @@ def _push(state, params, kind, ring, slot, t_meas, vals, n):
     return PUSH_QUEUED
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_push_gnss(state, params, t_meas, pos, vel, var_pos, var_vel):
     """Hand a GNSS fix valid at ``t_meas`` to the filter (fused when the delayed horizon
     reaches it).  Returns a ``PUSH_*`` code."""
@@ -337,7 +336,7 @@ def ekf_push_gnss(state, params, t_meas, pos, vel, var_pos, var_vel):
     return _push(state, params, T_GNSS_POS, int(params[EP_OFF_GNSS]), GNSS_SLOT, t_meas, v, 12)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_push_baro(state, params, t_meas, height):
     """Hand a barometric height valid at ``t_meas`` to the filter."""
     if state[ES_STATUS] != EKF_RUNNING:
@@ -347,7 +346,7 @@ def ekf_push_baro(state, params, t_meas, height):
     return _push(state, params, T_BARO, int(params[EP_OFF_BARO]), BARO_SLOT, t_meas, v, 1)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ekf_push_mag(state, params, t_meas, field_body):
     """Hand a magnetometer field vector (body frame) valid at ``t_meas`` to the filter."""
     if state[ES_STATUS] != EKF_RUNNING:
@@ -358,7 +357,7 @@ def ekf_push_mag(state, params, t_meas, field_body):
     return _push(state, params, T_MAG, int(params[EP_OFF_MAG]), MAG_SLOT, t_meas, v, 3)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _drain(state, params, kind, ring, slot):
     K = int(params[EP_NMEAS])
     limit = state[ES_T] + 0.5 * params[EP_DT]
@@ -372,7 +371,7 @@ def _drain(state, params, kind, ring, slot):
         state[ring + RING_COUNT] -= 1.0
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def fuse_due(state, params):
     """Fuse every queued measurement whose time has reached the delayed horizon: GNSS, then
     baro, then magnetometer, each in time order."""

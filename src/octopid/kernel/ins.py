@@ -84,6 +84,7 @@ from ..estimation.layout import (
     T_GNSS_VEL,
     T_MAG,
 )
+from ..jit import step_jit
 from ..world.baro import baro_sample, new_baro_state
 from ..world.gnss import (
     GNSS_OUT_SIZE,
@@ -256,7 +257,7 @@ def episode_ins(insp, ins_st0, x0, rng_states, seed=None) -> np.ndarray:
     return st
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def ins_step(i, ts, insp, ins, rng, s, s_meas):
     """Sample the suite at control step ``i``, run the filter, write the controller's 12-state
     into ``s_meas``; returns the filter status (module docstring).  ``rng`` is the flight's

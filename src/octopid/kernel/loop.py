@@ -28,6 +28,7 @@ import numpy as np
 from numba import njit
 
 from ..control.layout import EXT_W, R_PSI, R_X, R_Y, R_Z, RULE
+from ..jit import step_jit
 from ..mission.trajectory import reference_into
 from ..vehicle.allocation import MODE_DIRECT, allocate_row, direct_row
 from ..vehicle.dynamics import (
@@ -72,12 +73,11 @@ __all__ = ["run_steps", "divergence_check"]
 
 
 # The step functions take plain arrays, not the Bundle / Work tuples, and they and this loop
-# are compiled without numba's reference counting (``_nrt=False``: none of them allocates).
+# are compiled without numba's reference counting (``jit.step_jit``: none of them allocates).
 # numba reference-counts an array each time a function takes it out of a tuple or receives
 # it; even on a borrowed view (``kernel.borrow.borrow``, no owner) each count is a call into
 # the runtime, and those calls and the register spills around them cost more than the
-# arithmetic (the cascade: 203 against 112 ns per call with the classic PIDs, 479 against
-# 263 ns with the Expert PID; docs/architecture.md).  So the kernels take the tuples apart
+# arithmetic (``octopid.jit``; docs/architecture.md).  So the kernels take the tuples apart
 # once per call, before the loop, and the loop body calls these steps with the arrays.
 
 
@@ -88,7 +88,7 @@ __all__ = ["run_steps", "divergence_check"]
 # pay one call per use.  Only the few-line steps are inlined.
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _faults(t, fp, applied, health, stuck, w_now, plant0, plant, iv):
     """Apply the rotor faults due at ``t`` to the true plant; update the mixer's knowledge."""
     iv[IV_DETECTED] = faults_update(fp, t, applied, health, stuck, w_now)
@@ -120,37 +120,37 @@ def _control(spec, i, ts, traj, plant, model, allocs, alloc_mode, par, lim, ff, 
     fv[FV_F_CMD] = f_cmd
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _wind_sample(wp, ws, t, wind):
     wind_sample(wp, ws, t, wind)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _wind_advance(wp, ws, rng, s):
     wind_advance_at(wp, ws, rng, s)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _sense_state(sp, ss, rng, s, s_meas):
     sense_state(sp, ss, rng, s, s_meas)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _ins_log_row(ins, insp, row):
     ins_log_row(ins, insp, row)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _aero_sums(aero, w_drag, a6):
     aero_sums(aero, w_drag, a6)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _accumulate_step(acc, t, ts, s, ref, flags, st, w_cmd, thrust, ctrl_kind, par):
     _accumulate(acc, t, ts, s, ref, flags, st, w_cmd, thrust, ctrl_kind, par)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _reference(traj, t, ref):
     reference_into(traj, t, ref)
 
@@ -213,7 +213,7 @@ def _const_substep(spec, s, f, tx, ty, tz, plant, h, s_next, k1, k2, k3, k4, tmp
         rk4_const(s, f, tx, ty, tz, plant, h, s_next, k1, k2, k3, k4, tmp)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _crashed(ground, s):
     return ground_contact(ground, s) == GROUND_CRASHED
 
@@ -249,7 +249,7 @@ def _physics(spec, i, ts, substeps, plant, aero, wind, ground, s, w, w_phys, w_d
     return ST_OK
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _log_row(i, ts, s, ref, att, u, st, gamma, w_cmd, iv, fv, l_t, l_state, l_ref, l_u,
              l_moments, l_thrust_cmd, l_thrust_sat, l_thrust, l_rotor_speed, l_sat, l_rule):
     l_t[i] = i * ts
@@ -275,7 +275,7 @@ def _log_row(i, ts, s, ref, att, u, st, gamma, w_cmd, iv, fv, l_t, l_state, l_re
     l_sat[i] = iv[IV_FLAGS]
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def run_steps(spec, b, wk, lg, acc, i_end):
     """Advance a flight from step ``wk.iv[IV_STEP]`` up to (excluding) ``i_end``.
 

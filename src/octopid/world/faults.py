@@ -47,6 +47,7 @@ from enum import IntEnum
 import numpy as np
 from numba import njit
 
+from ..jit import step_jit
 from ._check import finite_float
 
 __all__ = [
@@ -227,7 +228,7 @@ def faults_update(fp, t, applied, health, stuck_speed, w_current):
     return known
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _plant_speeds(health, stuck_speed, w_cmd, out):
     """Speeds the physics sees: ``sqrt(health) * (stuck speed or commanded speed)``."""
     for k in range(w_cmd.shape[0]):

@@ -58,6 +58,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from ..jit import step_jit
 from ._check import finite_float
 from ._suite import axes, gauss_markov, profile_lookup, sample_every, steps_of
 from .rng import STREAM_GNSS, _normal, seed_state
@@ -253,7 +254,7 @@ def _in_outage(params, t):
     return False
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def gnss_sample(params, state, rng, step, s, out):
     """GNSS output at control step ``step`` (``t = step ts``) into ``out`` (``GNSS_OUT_SIZE``).
 

@@ -38,6 +38,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..jit import step_jit
 from ._check import count
 
 __all__ = [
@@ -155,7 +156,7 @@ def _uniform(st):
     return float(_next_u64(st) >> _U11) * _TWO_M53
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _normal_tail(st):
     """``R + a`` with ``a`` from the normal's tail beyond R (Marsaglia's rejection)."""
     while True:
@@ -184,13 +185,13 @@ def _normal(st):
             return -x if negative else x
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _fill_uniform(st, out):
     for i in range(out.shape[0]):
         out[i] = _uniform(st)
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _fill_normal(st, out):
     for i in range(out.shape[0]):
         out[i] = _normal(st)

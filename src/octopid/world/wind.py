@@ -83,6 +83,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..jit import step_jit
 from ._check import finite_float, finite_vector
 from .dryden import (  # noqa: F401  (the turbulence parameters, importable from here as before)
     FT_M,
@@ -493,7 +494,7 @@ def _coefficients(r, order):
     return (e, 0.0, r * e, e, g00, 0.0, g10, math.sqrt(max(q11 - g10 * g10, 0.0)))
 
 
-@njit(cache=True, error_model="numpy", _nrt=False)
+@step_jit
 def _coefficients_into(r, order, out8):
     c = _coefficients(r, order)
     for j in range(8):

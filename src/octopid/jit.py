@@ -1,0 +1,24 @@
+"""The numba options of the per-step compiled functions: :data:`step_jit`.
+
+The kernel's loop and the functions it calls every control step (the controllers' steps,
+the mixer row, the RK4 steps, the sensors, the EKF) are compiled with numba's reference
+counting off (``_nrt=False``).  None of them allocates, and numba otherwise increments and
+decrements every array a function receives or takes out of a tuple through calls into its
+runtime: a null check on a borrowed view (``kernel.borrow``), but still a call and the
+register spills around it, which cost more than the arithmetic (with them the kernel ran
+helix-classic at 0.43 of the reference loop's rate instead of 0.58; docs/architecture.md).
+A function compiled so cannot allocate an array or use numpy's slice assignment
+(``a[:] = b``): numba stops with "NRT required but not enabled"; copy with loops.  A
+function that allocates keeps ``@njit(cache=True, error_model="numpy")``.
+
+Layer: foundation (numba only).
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+__all__ = ["step_jit"]
+
+#: ``@step_jit``: ``njit(cache=True, error_model="numpy")`` without reference counting
+step_jit = njit(cache=True, error_model="numpy", _nrt=False)  # type: ignore[call-overload]
