@@ -21,6 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
+from ..jit import step_jit
 from ..memory import check_bytes
 from ..validate import count, real, show, vector
 from ..world.aero import AE_ON, AO_F, AO_M, aero_trig
@@ -125,7 +126,7 @@ def _rigid_body_trig(s, cph, sph, cth, sth, cps, sps, f, tx, ty, tz, plant, out)
     out[11] = plant[P_JINV + 6] * mx + plant[P_JINV + 7] * my + plant[P_JINV + 8] * mz
 
 
-@njit(cache=True, error_model="numpy")
+@step_jit
 def _derivative(s, w, plant, out):
     """d(state)/dt for rotor speeds ``w`` (rad/s)."""
     f, tx, ty, tz = wrench_of_speeds(plant, w)
@@ -190,14 +191,14 @@ def _rk4(s, w0, wh, w1, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, a6):
         out[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True, error_model="numpy")
+@step_jit
 def rk4_const_aero(s, f, tx, ty, tz, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, a6):
     """One RK4 step with a constant rotor wrench and drag (``world.aero``); into ``out``."""
     w = (f, tx, ty, tz)
     _rk4(s, w, w, w, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, a6)
 
 
-@njit(cache=True, error_model="numpy")
+@step_jit
 def rk4_const(s, f, tx, ty, tz, plant, dt, out, k1, k2, k3, k4, tmp):
     """One classical RK4 step with a constant wrench and no drag; result written to ``out``
     (the arithmetic of :func:`rk4_const_aero` with the drag off, without its code)."""
@@ -236,21 +237,29 @@ def motor_speed(w0, wc, t, tau_up, tau_down, accel):
 
 
 @njit(cache=True, error_model="numpy", inline="always")
-def _motor_half_full(w0, wc, dt, tau_up, tau_down, accel):
+def _motor_half_full(w0, wc, dt, tau_up, tau_down, accel, e_up, e_down):
     """The rotor speed at ``dt / 2`` and ``dt`` (:func:`motor_speed`); the symmetric lag
     without acceleration limit keeps the rounding of the single-lag model this replaced
-    (``e_full = e_half^2``)."""
+    (``e_full = e_half^2``), with ``e_up``, ``e_down`` = ``exp(-dt / (2 tau))`` of the
+    spin-up and spin-down time constants (:func:`_half_decay`, once per step for all rotors)."""
     if accel > 0.0:
         return (motor_speed(w0, wc, 0.5 * dt, tau_up, tau_down, accel),
                 motor_speed(w0, wc, dt, tau_up, tau_down, accel))
-    tau = tau_up if wc > w0 else tau_down
+    up = wc > w0
+    tau = tau_up if up else tau_down
     if tau > 0.0:
-        e_half = math.exp(-0.5 * dt / tau)
+        e_half = e_up if up else e_down
         return wc + (w0 - wc) * e_half, wc + (w0 - wc) * (e_half * e_half)
     return wc, wc
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
+def _half_decay(dt, tau):
+    """``exp(-0.5 dt / tau)`` (0 for ``tau <= 0``: not used then)."""
+    return math.exp(-0.5 * dt / tau) if tau > 0.0 else 0.0
+
+
+@step_jit
 def rk4_lag_aero(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf, ap, wind,
                   a6):
     """RK4 step with the motor dynamics solved exactly (:func:`motor_speed`): a first-order
@@ -265,8 +274,10 @@ def rk4_lag_aero(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf,
     tau_down = plant[P_TAU_DOWN]
     accel = plant[P_ACCEL_MAX]
     wr0 = wrench_of_speeds(plant, w0)  # before w_out is written: w_out may be w0 itself
+    e_up = _half_decay(dt, tau_up)  # the same value for every rotor: computed once
+    e_down = _half_decay(dt, tau_down)
     for k in range(n):
-        wh, wf = _motor_half_full(w0[k], w_cmd[k], dt, tau_up, tau_down, accel)
+        wh, wf = _motor_half_full(w0[k], w_cmd[k], dt, tau_up, tau_down, accel, e_up, e_down)
         wbuf[k] = wh
         w_out[k] = wf
     _rk4(s, wr0, wrench_of_speeds(plant, wbuf), wrench_of_speeds(plant, w_out), plant, dt, out,
@@ -300,7 +311,7 @@ def esc_command(plant, i, ts, w_cmd, w_held):
     return w_cmd
 
 
-@njit(cache=True, error_model="numpy")
+@step_jit
 def _rk4_lag(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf):
     """:func:`rk4_lag_aero` without drag."""
     rk4_lag_aero(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf, _NO_AERO,
