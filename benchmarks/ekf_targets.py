@@ -26,14 +26,20 @@ from octopid.world.rng import STREAM_GNSS
 
 RTK = {"sensors.gnss": {"profile": "f9p-rtk"}}
 M9N = {"sensors.gnss": {"profile": "m9n"}}
+#: the Expert PID rows of docs/world.md fly instant rotors (as tests/test_estimator_flight.py):
+#: with the presets' 50/100 ms motors paper-tuned-rtk crashes at seed 0 and paper-tuned-ins
+#: tracks 4.3 m off the helix, which says nothing about the filter
+INSTANT = {"airframe.motor_time_constant_s": 0.0, "airframe.motor_time_constant_down_s": 0.0,
+           "airframe.esc_rate_hz": 0.0, "airframe.esc_resolution": 0}
 CASES = [
-    ("paper-tuned-rtk", {}, "Expert PID, RTK"),
+    ("paper-tuned-rtk", INSTANT, "Expert PID, RTK, instant motors"),
     ("helix-classic-ins", {}, "classic PID, RTK, derivative = measurement"),
     ("helix-classic-ins", {f"gains.{a}.derivative": "error" for a in ("x", "y", "z", "phi", "theta", "psi")},
      "classic PID, RTK, derivative = error"),
-    ("paper-tuned-ins", {}, "Expert PID, single-frequency GNSS"),
+    ("paper-tuned-ins", INSTANT, "Expert PID, single-frequency GNSS, instant motors"),
     ("helix-classic-ins", M9N, "classic PID, single-frequency GNSS, derivative = measurement"),
-    ("paper-tuned-rtk", {"estimator.gnss_error_model": "white"}, "Expert PID, RTK, GNSS errors as white"),
+    ("paper-tuned-rtk", {**INSTANT, "estimator.gnss_error_model": "white"},
+     "Expert PID, RTK, GNSS errors as white, instant motors"),
     ("paper-tuned-ins", {"estimator.align_position": "gnss"},
      "Expert PID, single-frequency GNSS, position aligned on the fix of t = 0"),
     ("helix-classic-ins", {**M9N, "estimator.align_position": "gnss"},
@@ -43,6 +49,7 @@ CASES = [
                "estimator.kind": "ekf", "estimator.align_position": "gnss",
                "initial.position_m": [0.0, 0.0, 20.0], "trajectory.position_m": [0.0, 0.0, 20.0]},
      "classic PID hovering at 20 m, single-frequency GNSS, position aligned on the fix of t = 0"),
+    ("paper-tuned-ins", {}, "Expert PID, single-frequency GNSS, the preset's 50/100 ms motors"),
 ]
 
 
