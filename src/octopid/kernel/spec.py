@@ -77,30 +77,28 @@ def spec_of(b) -> KernelSpec:
     decides what is compiled.
     """
     if np.ndim(b.ctrl_kind) == 0 and b.plant.ndim == 1:  # one flight: no array reductions
-        return KernelSpec(
-            controller=int(b.ctrl_kind),
-            faults=b.faults.shape[0] > 0,
-            wind=b.wind.shape[-1] > 0,
-            aero=b.aero.shape[0] > AE_ON and bool(b.aero[AE_ON] != 0.0),
-            lag=bool(b.plant[P_MOTOR_DYN] != 0.0),
-            ground=b.ground.shape[-1] > 0,
-            state_sensors=b.sensors.shape[-1] > 0,
-            ins=b.ins.shape[-1] > 0,
-        )
-    aero = np.atleast_2d(b.aero)
-    plant = np.atleast_2d(b.plant)
-    kinds = np.unique(np.asarray(b.ctrl_kind))
-    if kinds.size != 1:
-        raise ValueError(f"kernel.spec.spec_of: the flights of a batch share one controller "
-                         f"kind; got {sorted(int(k) for k in kinds)}")
-    stacked = plant.shape[0] > 1 or np.ndim(b.ctrl_kind) > 0
-    n_faults = b.faults.shape[1] if stacked else b.faults.shape[0]
+        controller = int(b.ctrl_kind)
+        n_faults = b.faults.shape[0]
+        aero_on = b.aero.shape[0] > AE_ON and bool(b.aero[AE_ON] != 0.0)
+        lag = bool(b.plant[P_MOTOR_DYN] != 0.0)
+    else:  # a stacked batch: the union over its flights
+        aero = np.atleast_2d(b.aero)
+        plant = np.atleast_2d(b.plant)
+        kinds = np.unique(np.asarray(b.ctrl_kind))
+        if kinds.size != 1:
+            raise ValueError(f"kernel.spec.spec_of: the flights of a batch share one controller "
+                             f"kind; got {sorted(int(k) for k in kinds)}")
+        controller = int(kinds[0])
+        stacked = plant.shape[0] > 1 or np.ndim(b.ctrl_kind) > 0
+        n_faults = b.faults.shape[1] if stacked else b.faults.shape[0]
+        aero_on = aero.shape[1] > AE_ON and bool(np.any(aero[:, AE_ON] != 0.0))
+        lag = bool(np.any(plant[:, P_MOTOR_DYN] != 0.0))
     return KernelSpec(
-        controller=int(kinds[0]),
+        controller=controller,
         faults=n_faults > 0,
         wind=b.wind.shape[-1] > 0,
-        aero=aero.shape[1] > AE_ON and bool(np.any(aero[:, AE_ON] != 0.0)),
-        lag=bool(np.any(plant[:, P_MOTOR_DYN] != 0.0)),
+        aero=aero_on,
+        lag=lag,
         ground=b.ground.shape[-1] > 0,
         state_sensors=b.sensors.shape[-1] > 0,
         ins=b.ins.shape[-1] > 0,
