@@ -661,3 +661,32 @@ def test_fault_markers_on_rotor_speed_and_error_figures(tmp_path):
         assert marks == {"fault rotor 1 at 0.50 s": 0.5, "detection rotor 1 at 0.70 s": 0.7}, name
     plain = plot_all(make_run(), tmp_path / "plain").figures["fig12_rotor_speeds"]
     assert not [ln for ln in plain.axes[0].lines if ln.get_label().startswith("fault")]
+
+
+def test_plot_all_only_draws_a_subset_in_figure_order(ok_dir, run, tmp_path):
+    out, _ = ok_dir
+    paths = plot_all(run, tmp_path, only=("fig10_thrust", "fig04_phi"))
+    assert [p.name for p in paths] == ["fig04_phi.png", "fig10_thrust.png"]  # figure order
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["fig04_phi.png", "fig10_thrust.png"]
+    for p in paths:  # the same bytes as when every figure is drawn
+        assert p.read_bytes() == (out / p.name).read_bytes(), p.name
+    assert plot_all(run, tmp_path / "one", only="fig04_phi").figures.keys() == {"fig04_phi"}
+
+
+def test_plot_all_only_refuses_an_unknown_name(run, tmp_path):
+    with pytest.raises(ValueError, match=r"only: 'fig99' is not a figure of this run; "
+                                         r"expected any of fig03_trajectory_3d, .*fig04_phi"):
+        plot_all(run, tmp_path / "o", only=["fig04_phi", "fig99"])
+    assert not (tmp_path / "o").exists()  # refused before anything is written
+
+
+def test_figure_shares_deal_every_figure_once():
+    from octopid.commands.run import figure_shares
+
+    names = tuple(FIGURE_NAMES)
+    assert figure_shares(names, cpus=1) == [names]
+    two = figure_shares(names, cpus=2)
+    assert two == [names[0::2], names[1::2]]
+    assert figure_shares(names, cpus=8) == two  # at most two drawing processes
+    assert figure_shares(names[:1], cpus=2) == [names[:1]]
+    assert sorted(n for share in figure_shares(names) for n in share) == sorted(names)

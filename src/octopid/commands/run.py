@@ -1,7 +1,7 @@
 """``octopid run`` (fly a scenario, write its folder) and ``octopid report`` (its page).
 
-:func:`run` flies the scenario and writes the run folder as one unit (figures drawn in a
-forked process while this one writes the data) and returns what ``octopid.cli`` prints
+:func:`run` flies the scenario and writes the run folder as one unit (figures drawn in up
+to two forked processes while this one writes the data) and returns what ``octopid.cli`` prints
 (:class:`Flown`).  Imports the scenario, metrics and output layers and :mod:`.process`.
 """
 
@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 import shlex
 import time
 from dataclasses import dataclass
@@ -21,7 +22,7 @@ from ..kernel.spec import kernel_spec
 from ..memory import check_disk
 from ..metrics.flight import axis_table, compute_metrics
 from ..output.exports import DATA_FORMATS, export_bytes, write_exports
-from ..output.figures import plot_all
+from ..output.figures import figure_names, plot_all
 from ..output.files import (
     RunFolder,
     csv_bytes,
@@ -140,6 +141,15 @@ class Flown:
     page: Path | None = None  #: ``out/report.html`` with ``--html``
 
 
+def figure_shares(names, cpus: int | None = None) -> list[tuple[str, ...]]:
+    """The figures ``names`` dealt to the drawing processes of ``octopid run``: one per CPU
+    this process may use, at most two (every other figure, so the costlier ones spread)."""
+    if cpus is None:
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    n = max(1, min(2, cpus, len(names)))
+    return [tuple(names[i::n]) for i in range(n)]
+
+
 def run(args) -> Flown:
     """``octopid run``: fly the scenario and write the run folder (as one unit)."""
     t_start = time.perf_counter()
@@ -161,12 +171,14 @@ def run(args) -> Flown:
         check_stopping()  # ... and one swallowed in the last compile
         metrics = compute_metrics(result)
 
-        def figures():
+        def figures(names):
             figs = tuple(f for f in args.formats if f not in DATA_FORMATS) or ("png",)
-            return list(plot_all(result, work, formats=figs))  # the paths, not the figures
+            return list(plot_all(result, work, formats=figs, only=names))  # the paths
 
-        # the figures are drawn in a second process (fork) while this one writes the data
-        plotting = None if args.no_plots else in_child(figures)
+        # the figures are drawn in forked processes (one per CPU, at most two, each with
+        # every other figure) while this one writes the data
+        shares = [] if args.no_plots else figure_shares(figure_names(result))
+        plotting = [in_child(lambda names=names: figures(names)) for names in shares]
         try:
             files = [
                 write_timeseries_csv(work / "timeseries.csv", result, every=every),
@@ -179,11 +191,12 @@ def run(args) -> Flown:
             if args.html:
                 files.append(flight_page(result, work / "report.html", scenario=sc,
                                          metrics=metrics, overrides=args.overrides))
-            if plotting is not None:
-                files += plotting()
+            drawn = [path for wait in plotting for path in wait()]
+            order = {name: i for i, name in enumerate(figure_names(result))}
+            files += sorted(drawn, key=lambda path: order[path.stem])  # stable: formats stay
         finally:
-            if plotting is not None:
-                plotting(cancel=True)  # no-op once the figures are in
+            for wait in plotting:
+                wait(cancel=True)  # no-op once the figures are in
         folder.commit()
     return Flown(scenario=sc, result=result, metrics=metrics, files=files, out=out,
                  t_start=t_start, page=Path(out) / "report.html" if args.html else None)

@@ -324,7 +324,8 @@ def _builders(result: Result):
 
 
 
-def plot_all(result: Result, out_dir, formats=("png",), dpi: float = 150) -> PlotFiles:
+def plot_all(result: Result, out_dir, formats=("png",), dpi: float = 150,
+             only=None) -> PlotFiles:
     """Write the paper's figures (3-10) and the diagnostic figures (11-14) of a run.
 
     Parameters
@@ -339,6 +340,10 @@ def plot_all(result: Result, out_dir, formats=("png",), dpi: float = 150) -> Plo
         Any of ``"png"``, ``"svg"``, ``"pdf"`` (default ``("png",)``).
     dpi : float, optional
         Resolution of raster output (default 150).
+    only : iterable of str, optional
+        Draw only these file stems (names of :func:`figure_names`; default: all of them),
+        still in the order of :func:`figure_names`.  ``octopid run`` draws the figures in
+        two processes this way.
 
     Returns
     -------
@@ -351,7 +356,8 @@ def plot_all(result: Result, out_dir, formats=("png",), dpi: float = 150) -> Plo
     Raises
     ------
     ValueError
-        If a format is not supported (the message names it) or ``dpi`` is not > 0.
+        If a format is not supported (the message names it), ``dpi`` is not > 0, or a name
+        of ``only`` is not a figure of this run (the message names it and the figures).
 
     Notes
     -----
@@ -371,11 +377,20 @@ def plot_all(result: Result, out_dir, formats=("png",), dpi: float = 150) -> Plo
 
     fmts = _check_formats(formats)
     dpi = _check_dpi(dpi)
+    builders = _builders(result)
+    if only is not None:
+        wanted = [only] if isinstance(only, str) else list(only)
+        names = [n for n, _ in builders]
+        for name in wanted:
+            if name not in names:
+                raise ValueError(f"only: {name!r} is not a figure of this run; expected any of "
+                                 f"{', '.join(names)}")
+        builders = [(n, b) for n, b in builders if n in wanted]
     out = _prepare_dir(out_dir)
     d = _Run(result)
     figures: dict[str, Figure] = {}
     with mpl.rc_context(rc_style()), _Writer(out, fmts, dpi) as writer:  # type: ignore[arg-type]
-        for stem, build in _builders(result):
+        for stem, build in builders:
             figures[stem] = fig = build(d)
             writer.save(fig, stem)
         return PlotFiles(writer.close(), figures)
