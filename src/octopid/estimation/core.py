@@ -47,6 +47,8 @@ from __future__ import annotations
 
 import math
 
+from numba import njit
+
 from ..jit import step_jit
 from .layout import (
     E_BA,
@@ -292,17 +294,51 @@ def positive_definite(P, L, eps):
     return True
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _row_support(h):
+    """``(n, j1, j2)``: the non-zeros of a measurement row ``h`` (15) when there are at most two
+    (the rows of :mod:`.fusion` have 1 or 2: position, velocity, height; position + GNSS error
+    state; two angle entries of the magnetometer), else ``(n, -1, -1)``."""
+    n = 0
+    j1 = -1
+    j2 = -1
+    for j in range(NE):
+        if h[j] != 0.0:
+            n += 1
+            if n == 1:
+                j1 = j
+            elif n == 2:
+                j2 = j
+    if n > 2:
+        return n, -1, -1
+    return n, j1, j2
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _row_dot(P, i, h, n, j1, j2):
+    """``P[i, :] h`` over the non-zeros of ``h`` (``_row_support``), in increasing column order
+    from 0.0 (a zero term adds exactly 0, so this is the full sum to the bit)."""
+    t = 0.0
+    if n <= 2:
+        if n >= 1:
+            t += P[i, j1] * h[j1]
+        if n == 2:
+            t += P[i, j2] * h[j2]
+        return t
+    for j in range(NE):
+        if h[j] != 0.0:
+            t += P[i, j] * h[j]
+    return t
+
+
 @step_jit
 def innovation_variance(P, h, r):
     """``S = h P h^T + r`` for a row ``h`` (15)."""
+    n, j1, j2 = _row_support(h)
     s = r
     for i in range(NE):
         if h[i] != 0.0:
-            t = 0.0
-            for j in range(NE):
-                if h[j] != 0.0:  # the rows have 1 or 2 non-zeros: a zero term adds exactly 0
-                    t += P[i, j] * h[j]
-            s += h[i] * t
+            s += h[i] * _row_dot(P, i, h, n, j1, j2)
     return s
 
 
@@ -312,12 +348,9 @@ def scalar_update(x, P, h, nu, r, u, dx):
     state ``x`` and covariance ``P`` (Solà eqs. (272)-(287), module docstring); ``u`` and
     ``dx`` are 15-vectors of scratch.  Returns ``(S, nis)``; ``S <= 0`` or non-finite leaves
     ``x`` and ``P`` untouched and returns ``nis = nan``."""
+    n, j1, j2 = _row_support(h)
     for i in range(NE):  # u = P h over the non-zeros of h (1 or 2: a zero term adds exactly 0)
-        t = 0.0
-        for j in range(NE):
-            if h[j] != 0.0:
-                t += P[i, j] * h[j]
-        u[i] = t
+        u[i] = _row_dot(P, i, h, n, j1, j2)
     S = r
     for i in range(NE):
         if h[i] != 0.0:
@@ -327,14 +360,17 @@ def scalar_update(x, P, h, nu, r, u, dx):
     inv = 1.0 / S
     for i in range(NE):
         dx[i] = u[i] * inv * nu  # K nu
-    # Joseph form (eq. (276)) as P - K u^T - u K^T + S K K^T, with K = u / S
+    # Joseph form (eq. (276)) as P - K u^T - u K^T + S K K^T, with K = u / S: the upper
+    # triangle row by row (it reads only the upper triangle), then mirrored
     for i in range(NE):
         ki = u[i] * inv
+        ui = u[i]
         for j in range(i, NE):
             kj = u[j] * inv
-            v = P[i, j] - ki * u[j] - u[i] * kj + S * ki * kj
-            P[i, j] = v
-            P[j, i] = v
+            P[i, j] = P[i, j] - ki * u[j] - ui * kj + S * ki * kj
+    for i in range(NE):
+        for j in range(i + 1, NE):
+            P[j, i] = P[i, j]
     inject_and_reset(x, P, dx)
     return S, nu * nu * inv
 
@@ -342,7 +378,8 @@ def scalar_update(x, P, h, nu, r, u, dx):
 @step_jit
 def inject_and_reset(x, P, dx):
     """Add the error ``dx`` (15) to the nominal state (Solà eq. (282)) and apply the reset
-    Jacobian ``G`` (eqs. (284)-(287)) to ``P``."""
+    Jacobian ``G`` (eqs. (284)-(287)) to ``P``, which must be exactly symmetric (as
+    :func:`scalar_update` leaves it); it stays so."""
     for i in range(3):
         x[X_P + i] += dx[E_P + i]
         x[X_V + i] += dx[E_V + i]
@@ -369,4 +406,10 @@ def inject_and_reset(x, P, dx):
         P[i, E_TH] = p0 + h2 * p1 - h1 * p2
         P[i, E_TH + 1] = -h2 * p0 + p1 + h0 * p2
         P[i, E_TH + 2] = h1 * p0 - h0 * p1 + p2
-    symmetrise(P)
+    # P was symmetric: the entries outside the angle block came out of the same products in
+    # the same order on both sides (exactly symmetric); only that 3x3 block needs it
+    for i in range(3):
+        for j in range(i + 1, 3):
+            m = 0.5 * (P[E_TH + i, E_TH + j] + P[E_TH + j, E_TH + i])
+            P[E_TH + i, E_TH + j] = m
+            P[E_TH + j, E_TH + i] = m
