@@ -681,7 +681,7 @@ def test_plot_all_only_refuses_an_unknown_name(run, tmp_path):
 
 
 def test_figure_shares_deal_every_figure_once():
-    from octopid.commands.run import figure_shares
+    from octopid.commands.drawing import figure_shares
 
     names = tuple(FIGURE_NAMES)
     assert figure_shares(names, cpus=1) == [names]

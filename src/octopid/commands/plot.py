@@ -7,7 +7,8 @@ The figures are made from the flight itself, not from ``timeseries.csv`` (decima
 gives the same flight bit for bit (``tests/test_golden.py``; a fraction of a second on a
 warm numba cache), and that flight's metrics must equal the folder's ``metrics.json``
 before anything is drawn, so the figures are those of the data beside them.  Each figure
-file is written atomically (:func:`octopid.output.atomic_write`).
+file is written atomically (:func:`octopid.output.atomic_write`), the figures drawn in up to
+two forked processes (:mod:`.drawing`).
 
 Imports the scenario, metrics and output layers and :mod:`.process`.
 """
@@ -22,10 +23,11 @@ from ..jsonable import json_ready
 from ..kernel.sim import checking_compiles
 from ..kernel.spec import kernel_spec
 from ..metrics.flight import compute_metrics
-from ..output.figures import FORMATS, plot_all
+from ..output.figures import FORMATS
 from ..output.pages import read_run_dir
 from ..scenario.fly import simulate
 from .compiling import announcing_compiles
+from .drawing import start_figures
 from .process import check_stopping, console
 
 __all__ = ["plot", "FORMATS"]
@@ -45,6 +47,10 @@ def plot(args) -> int:
             f"{str(d / 'metrics.json')!r}: the flight of the folder's scenario.toml gives other "
             "metrics (a run of another octopid version, or an edited file); expected the "
             "folder of a run of this version (run it again)")
-    files = plot_all(result, d, formats=args.formats)
+    drawing = start_figures(result, d, formats=args.formats)  # in up to two processes
+    try:
+        files = drawing()
+    finally:
+        drawing(cancel=True)  # no-op once the figures are in
     console().print(f"{len(files)} figures in {d} ({time.perf_counter() - t0:.2f} s)")
     return 0

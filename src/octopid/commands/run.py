@@ -1,15 +1,15 @@
 """``octopid run`` (fly a scenario, write its folder) and ``octopid report`` (its page).
 
 :func:`run` flies the scenario and writes the run folder as one unit (figures drawn in up
-to two forked processes while this one writes the data) and returns what ``octopid.cli`` prints
-(:class:`Flown`).  Imports the scenario, metrics and output layers and :mod:`.process`.
+to two forked processes, :mod:`.drawing`, while this one writes the data) and returns what
+``octopid.cli`` prints (:class:`Flown`).  Imports the scenario, metrics and output layers,
+:mod:`.process` and :mod:`.drawing`.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
-import os
 import shlex
 import time
 from dataclasses import dataclass
@@ -22,7 +22,6 @@ from ..kernel.spec import kernel_spec
 from ..memory import check_disk
 from ..metrics.flight import axis_table, compute_metrics
 from ..output.exports import DATA_FORMATS, export_bytes, write_exports
-from ..output.figures import figure_names, plot_all
 from ..output.files import (
     RunFolder,
     csv_bytes,
@@ -38,7 +37,8 @@ from ..scenario.core import load_scenario
 from ..scenario.fly import simulate
 from ..study.folders import csv_every_default
 from .compiling import announcing_compiles
-from .process import check_stopping, console, in_child
+from .drawing import start_figures
+from .process import check_stopping, console
 
 __all__ = ["run", "Flown", "report", "summary_table", "default_run_folder",
            "load", "resolved_toml", "stopped_at", "event_lines", "preflight"]
@@ -141,15 +141,6 @@ class Flown:
     page: Path | None = None  #: ``out/report.html`` with ``--html``
 
 
-def figure_shares(names, cpus: int | None = None) -> list[tuple[str, ...]]:
-    """The figures ``names`` dealt to the drawing processes of ``octopid run``: one per CPU
-    this process may use, at most two (every other figure, so the costlier ones spread)."""
-    if cpus is None:
-        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
-    n = max(1, min(2, cpus, len(names)))
-    return [tuple(names[i::n]) for i in range(n)]
-
-
 def run(args) -> Flown:
     """``octopid run``: fly the scenario and write the run folder (as one unit)."""
     t_start = time.perf_counter()
@@ -171,14 +162,10 @@ def run(args) -> Flown:
         check_stopping()  # ... and one swallowed in the last compile
         metrics = compute_metrics(result)
 
-        def figures(names):
-            figs = tuple(f for f in args.formats if f not in DATA_FORMATS) or ("png",)
-            return list(plot_all(result, work, formats=figs, only=names))  # the paths
-
-        # the figures are drawn in forked processes (one per CPU, at most two, each with
-        # every other figure) while this one writes the data
-        shares = [] if args.no_plots else figure_shares(figure_names(result))
-        plotting = [in_child(lambda names=names: figures(names)) for names in shares]
+        # the figures are drawn in forked processes (drawing.start_figures: one per CPU, at
+        # most two) while this one writes the data
+        figs = tuple(f for f in args.formats if f not in DATA_FORMATS) or ("png",)
+        plotting = None if args.no_plots else start_figures(result, work, formats=figs)
         try:
             files = [
                 write_timeseries_csv(work / "timeseries.csv", result, every=every),
@@ -191,12 +178,11 @@ def run(args) -> Flown:
             if args.html:
                 files.append(flight_page(result, work / "report.html", scenario=sc,
                                          metrics=metrics, overrides=args.overrides))
-            drawn = [path for wait in plotting for path in wait()]
-            order = {name: i for i, name in enumerate(figure_names(result))}
-            files += sorted(drawn, key=lambda path: order[path.stem])  # stable: formats stay
+            if plotting is not None:
+                files += plotting()
         finally:
-            for wait in plotting:
-                wait(cancel=True)  # no-op once the figures are in
+            if plotting is not None:
+                plotting(cancel=True)  # no-op once the figures are in
         folder.commit()
     return Flown(scenario=sc, result=result, metrics=metrics, files=files, out=out,
                  t_start=t_start, page=Path(out) / "report.html" if args.html else None)
