@@ -359,18 +359,21 @@ def scalar_update(x, P, h, nu, r, u, dx):
         return S, math.nan
     inv = 1.0 / S
     for i in range(NE):
-        dx[i] = u[i] * inv * nu  # K nu
-    # Joseph form (eq. (276)) as P - K u^T - u K^T + S K K^T, with K = u / S: the upper
-    # triangle row by row (it reads only the upper triangle), then mirrored
+        dx[i] = u[i] * inv  # the gain K = u / S (dx holds it until the update is in)
+    # Joseph form (eq. (276)) as P - K u^T - u K^T + S K K^T: the upper triangle row by row
+    # (it reads only the upper triangle), then mirrored
     for i in range(NE):
-        ki = u[i] * inv
+        ki = dx[i]
         ui = u[i]
+        ski = S * ki
         for j in range(i, NE):
-            kj = u[j] * inv
-            P[i, j] = P[i, j] - ki * u[j] - ui * kj + S * ki * kj
+            kj = dx[j]
+            P[i, j] = P[i, j] - ki * u[j] - ui * kj + ski * kj
     for i in range(NE):
         for j in range(i + 1, NE):
             P[j, i] = P[i, j]
+    for i in range(NE):
+        dx[i] = dx[i] * nu  # K nu: the error to inject
     inject_and_reset(x, P, dx)
     return S, nu * nu * inv
 
