@@ -188,3 +188,18 @@ def test_results_depend_only_on_seed_and_stream():
     np.testing.assert_array_equal(o1, o3)
     _, o4, _ = _fly(p, 3000, seed=9)
     assert not np.array_equal(o1, o4)
+
+
+def test_packed_coefficients_are_the_c_librarys_on_every_cpu():
+    """The Gauss-Markov coefficients are libm's ``exp`` / ``expm1`` of each axis, bit for bit:
+    numpy's SIMD exponentials (AVX-512 on some CPUs) differ in the last bit for about one
+    argument in twenty, and one such bit made a recorded flight differ between machines."""
+    taus = [0.0, 0.7, 3.3, 60.0, 300.0, 1.0e4]
+    for tau in taus:
+        p = pack_gnss(ts=0.001, rate_hz=10.0, pos_sigma_h=1.3, pos_tau_h_s=tau, pos_sigma_v=2.1,
+                      pos_tau_v_s=tau, vel_sigma_h=0.05, vel_sigma_v=0.08, vel_tau_s=tau)
+        T = 0.1
+        a = math.exp(-T / tau) if tau > 0.0 else 0.0
+        one_m_a2 = -math.expm1(-2.0 * T / tau) if tau > 0.0 else 1.0
+        assert p[G.GNSS_A] == a, tau
+        assert p[G.GNSS_Q] == 1.3 * math.sqrt(one_m_a2), tau

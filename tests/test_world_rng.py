@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 from numba import njit, prange
@@ -127,6 +129,8 @@ def test_ziggurat_layers_have_equal_areas_and_close():
     assert v == pytest.approx(x[1] * f[1] + np.sqrt(2 * np.pi) * stats.norm.sf(x[1]), rel=1e-13)
     assert x[0] * f[1] == pytest.approx(v, rel=1e-15)
     assert x[256] == 0.0 and f[256] == 1.0 and np.all(np.diff(x[1:]) < 0)
+    # f is libm's exp, bit for bit (numpy's SIMD exp differs in the last bit on some CPUs)
+    assert f.tolist() == [math.exp(-0.5 * a * a) for a in x.tolist()]
 
 
 def test_normal_matches_the_normal_on_the_ziggurat_layers_and_in_the_tail():

@@ -188,3 +188,12 @@ def test_pack_sensors_validation(kwargs, name):
     args = {"ts": TS, **kwargs}
     with pytest.raises(ValueError, match=name):
         pack_sensors(**args)
+
+
+def test_lowpass_coefficient_is_the_c_librarys_expm1():
+    """``alpha = -expm1(-2 pi fc h)`` per channel from libm, bit for bit (numpy's SIMD expm1
+    differs in the last bit on some CPUs; see test_world_gnss)."""
+    fc = [0.0, 1.0, 7.3, 20.0, 45.5, 99.0, 150.0, 210.0, 333.3, 400.0, 480.0, 499.0]
+    sp = S.pack_sensors(ts=0.001, lowpass_hz=fc)
+    h = sp[S.S_TS]
+    assert list(sp[S.S_LP_ALPHA:S.S_LP_ALPHA + 12]) == [-math.expm1(-2.0 * math.pi * f * h) for f in fc]

@@ -79,16 +79,23 @@ def matrix3(name, value) -> np.ndarray:
     return a
 
 
+def _libm(fn, x) -> np.ndarray:
+    """``fn`` (a ``math`` function) element by element: the C library's result on every
+    machine, where numpy's own SIMD exponentials (AVX-512 on some CPUs, not on others) may
+    differ in the last bit, and a packed coefficient with it the whole flight."""
+    a = np.asarray(x, dtype=float)
+    return np.array([fn(v) for v in a.ravel().tolist()], dtype=float).reshape(a.shape)
+
+
 def gauss_markov(sigma, tau, dt):
     """``(a, q)`` of ``e_{k+1} = a e_k + q n_k``: ``a = exp(-dt/tau)``, ``q = sigma sqrt(1-a^2)``
     (arrays of the shape of ``sigma``; ``tau = 0``: white, a = 0, q = sigma)."""
     s = np.asarray(sigma, dtype=float)
     t = np.asarray(tau, dtype=float)
-    with np.errstate(divide="ignore"):
-        a = np.where(t > 0.0, np.exp(-dt / np.where(t > 0.0, t, 1.0)), 0.0)
+    tt = np.where(t > 0.0, t, 1.0)
+    a = np.where(t > 0.0, _libm(math.exp, -dt / tt), 0.0)
     # 1 - a^2 = -expm1(-2 dt / tau), exact for dt << tau
-    with np.errstate(divide="ignore"):
-        one_m_a2 = np.where(t > 0.0, -np.expm1(-2.0 * dt / np.where(t > 0.0, t, 1.0)), 1.0)
+    one_m_a2 = np.where(t > 0.0, -_libm(math.expm1, -2.0 * dt / tt), 1.0)
     return a, s * np.sqrt(one_m_a2)
 
 

@@ -92,7 +92,7 @@ def _ziggurat_tables(r: float = ZIGGURAT_R, n: int = 256):
     x[n] = 0.0
     k = np.array([int(9007199254740992.0 * (x[i + 1] / x[i])) for i in range(n)], np.uint64)
     w = x[:n] * _TWO_M53
-    f = np.exp(-0.5 * x * x)
+    f = np.array([pdf(v) for v in x.tolist()])  # libm's exp, not numpy's CPU-dependent SIMD one
     return x, k, w, f, v
 
 

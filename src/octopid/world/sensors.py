@@ -177,7 +177,8 @@ def pack_sensors(*, noise_sd=(0.0,) * N_CH, bias=(0.0,) * N_CH, gyro_bias_rw_sd=
     sp[S_RW : S_RW + 3] = rw
     sp[S_RW_STEP : S_RW_STEP + 3] = rw * math.sqrt(h)
     sp[S_LP_HZ : S_LP_HZ + N_CH] = fc
-    sp[S_LP_ALPHA : S_LP_ALPHA + N_CH] = -np.expm1(-2.0 * math.pi * fc * h)
+    # libm's expm1 per channel: numpy's SIMD one differs in the last bit on some CPUs
+    sp[S_LP_ALPHA : S_LP_ALPHA + N_CH] = [-math.expm1(v) for v in (-2.0 * math.pi * fc * h).tolist()]
     return sp
 
 
