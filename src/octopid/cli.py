@@ -20,6 +20,7 @@ front-end layer's :mod:`octopid.commands` and, for the study options,
 from __future__ import annotations
 
 import argparse
+import contextlib
 import difflib
 import importlib
 import os
@@ -429,6 +430,20 @@ COMMANDS = {"run": _cmd_run, "plot": _cmd_plot, "presets": _cmd_presets, "check"
             "montecarlo": _cmd_montecarlo, "compare": _cmd_compare}
 
 
+def _interrupted_exit(code: int) -> int:
+    """``code``; after an interrupted numba compile the process ends here, at once
+    (``os._exit``, the streams flushed; ``kernel.sim.compile_interrupted``): the run's
+    temporary folder is already gone, and the interpreter's shutdown could crash on what the
+    compile left half-built."""
+    sim = sys.modules.get("octopid.kernel.sim")  # not imported: nothing was compiled
+    if sim is not None and sim.compile_interrupted():
+        for stream in (sys.stdout, sys.stderr):
+            with contextlib.suppress(Exception):
+                stream.flush()
+        os._exit(code)
+    return code
+
+
 def main(argv=None) -> int:
     """Run the command line; return the exit status (see the module docstring)."""
     parser = build_parser()
@@ -445,10 +460,10 @@ def main(argv=None) -> int:
         name = signal.Signals(exc.signum).name
         sys.stderr.write("octopid: interrupted\n" if exc.signum == signal.SIGINT
                          else f"octopid: interrupted by {name}\n")
-        return 128 + exc.signum
+        return _interrupted_exit(128 + exc.signum)
     except KeyboardInterrupt:
         sys.stderr.write("octopid: interrupted\n")
-        return 130
+        return _interrupted_exit(130)
     except ValueError as exc:  # ScenarioError, OutputError and every API argument check
         sys.stderr.write(f"octopid: error: {_one_line(exc)}\n")
         return EXIT_USAGE

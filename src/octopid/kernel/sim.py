@@ -15,6 +15,7 @@ Layer: kernel.
 
 from __future__ import annotations
 
+import contextlib
 import math
 import time
 
@@ -179,12 +180,15 @@ def result_of(sc_meta: dict, b: Bundle, logs: Logs, rows: int, status: int, wall
 
 
 class _CompileCheck(numba_event.Listener):
-    """Calls ``check()`` at the start of every numba compilation (numba's event API)."""
+    """Calls ``check()`` at the start of every numba compilation (numba's event API);
+    ``started`` says whether one has begun."""
 
     def __init__(self, check):
         self.check = check
+        self.started = False
 
     def on_start(self, event) -> None:
+        self.started = True
         self.check()
 
     def on_end(self, event) -> None:
@@ -239,5 +243,29 @@ def checking_compiles(check):
     llvmlite's ctypes callbacks is then raised by ``check`` within one function's compile
     instead of after the whole kernel compiled and flew (the cold kernel compiles for
     minutes); an exception raised there leaves numba's compiler through its locks' context
-    managers."""
-    return numba_event.install_listener("numba:compile", _CompileCheck(check))
+    managers.  A KeyboardInterrupt (or ``commands.process.Interrupted``) that leaves the block
+    after a compile began is remembered (:func:`compile_interrupted`)."""
+    listener = _CompileCheck(check)
+
+    @contextlib.contextmanager
+    def block():
+        with numba_event.install_listener("numba:compile", listener):
+            try:
+                yield
+            except KeyboardInterrupt:
+                if listener.started:
+                    _INTERRUPTED_COMPILE.append(True)
+                raise
+
+    return block()
+
+
+_INTERRUPTED_COMPILE: list[bool] = []
+
+
+def compile_interrupted() -> bool:
+    """Whether an interrupt left a :func:`checking_compiles` block of this process after a
+    numba compile had begun there.  LLVM objects of a compile cut short can crash the
+    interpreter's shutdown (a SIGSEGV after ``octopid: interrupted``, seen once in CI), so
+    ``octopid.cli`` then ends the process at once, its streams flushed."""
+    return bool(_INTERRUPTED_COMPILE)
