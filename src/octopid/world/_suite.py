@@ -79,7 +79,7 @@ def matrix3(name, value) -> np.ndarray:
     return a
 
 
-def _libm(fn, x) -> np.ndarray:
+def libm_map(fn, x) -> np.ndarray:
     """``fn`` (a ``math`` function) element by element: the C library's result on every
     machine, where numpy's own SIMD exponentials (AVX-512 on some CPUs, not on others) may
     differ in the last bit, and a packed coefficient with it the whole flight."""
@@ -93,9 +93,9 @@ def gauss_markov(sigma, tau, dt):
     s = np.asarray(sigma, dtype=float)
     t = np.asarray(tau, dtype=float)
     tt = np.where(t > 0.0, t, 1.0)
-    a = np.where(t > 0.0, _libm(math.exp, -dt / tt), 0.0)
+    a = np.where(t > 0.0, libm_map(math.exp, -dt / tt), 0.0)
     # 1 - a^2 = -expm1(-2 dt / tau), exact for dt << tau
-    one_m_a2 = np.where(t > 0.0, -_libm(math.expm1, -2.0 * dt / tt), 1.0)
+    one_m_a2 = np.where(t > 0.0, -libm_map(math.expm1, -2.0 * dt / tt), 1.0)
     return a, s * np.sqrt(one_m_a2)
 
 

@@ -69,6 +69,7 @@ import numpy as np
 from numba import njit
 
 from ._check import count, finite_float, finite_vector
+from ._suite import libm_map
 from .rng import STREAM_SENSORS, _normal, seed_state
 
 __all__ = [
@@ -177,8 +178,7 @@ def pack_sensors(*, noise_sd=(0.0,) * N_CH, bias=(0.0,) * N_CH, gyro_bias_rw_sd=
     sp[S_RW : S_RW + 3] = rw
     sp[S_RW_STEP : S_RW_STEP + 3] = rw * math.sqrt(h)
     sp[S_LP_HZ : S_LP_HZ + N_CH] = fc
-    # libm's expm1 per channel: numpy's SIMD one differs in the last bit on some CPUs
-    sp[S_LP_ALPHA : S_LP_ALPHA + N_CH] = [-math.expm1(v) for v in (-2.0 * math.pi * fc * h).tolist()]
+    sp[S_LP_ALPHA : S_LP_ALPHA + N_CH] = -libm_map(math.expm1, -2.0 * math.pi * fc * h)
     return sp
 
 
