@@ -4,7 +4,10 @@ the functions it compiled on the way (so the column sums to the total).
 Flies ``SCENARIO`` for 0.01 s on an empty numba cache (a temporary folder) in this process
 and prints the functions compiled, the costliest first.  Not a test.
 
-    python benchmarks/profile_compile.py [paper] [--top 25]
+    python benchmarks/profile_compile.py [paper] [--top 25] [--cli]
+
+``--cli`` runs ``octopid run SCENARIO --no-plots`` in this process instead (what a first run
+compiles: the kernel and the preflight, metrics and output functions around it).
 """
 
 from __future__ import annotations
@@ -20,6 +23,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario", nargs="?", default="paper")
     ap.add_argument("--top", type=int, default=25)
+    ap.add_argument("--cli", action="store_true",
+                    help="profile 'octopid run SCENARIO --no-plots' (the whole first run)")
     args = ap.parse_args()
     cache = tempfile.mkdtemp(prefix="octopid-cold-")
     os.environ["NUMBA_CACHE_DIR"] = cache  # before numba is imported
@@ -48,7 +53,15 @@ def main() -> None:
     import octopid
 
     t0 = time.perf_counter()
-    octopid.simulate(octopid.load_scenario(args.scenario, ["timing.duration_s=0.01"]))
+    if args.cli:
+        from octopid.cli import main as cli_main
+
+        try:
+            cli_main(["run", args.scenario, "--no-plots", "--out", os.path.join(cache, "run")])
+        except SystemExit:
+            pass
+    else:
+        octopid.simulate(octopid.load_scenario(args.scenario, ["timing.duration_s=0.01"]))
     load = " / ".join(f"{v:.1f}" for v in os.getloadavg())
     print(f"cold compile of {args.scenario}: {time.perf_counter() - t0:.1f} s wall, "
           f"{len(spent)} functions, load average {load}")

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 from numba import njit
 
+from ..jit import step_jit
 from .expert import _expert_step
 from .layout import (
     AW,
@@ -64,7 +65,7 @@ __all__ = [
 ]
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step_jit
 def axis_step(par, st, k, e, y, ts):
     """Advance one per-axis controller by one sample and return ``u(t)``.
 

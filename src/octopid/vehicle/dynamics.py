@@ -137,7 +137,7 @@ def _derivative(s, w, plant, out):
 _NO_AERO = np.zeros(1)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step_jit
 def _stage(s, f, tx, ty, tz, plant, drag, ap, wind, a6, out):
     """d(state)/dt at one RK4 stage: the rigid body (eq. 1-7) plus, with ``drag``, the drag of
     ``world.aero`` (world force, body moment) on the same attitude (trigonometry shared).
