@@ -180,3 +180,28 @@ def test_traces_are_the_flights_the_batch_flew(flights, batched):
     assert tr.t[-1] == res.t[-1]  # the last step is always kept
     assert np.array_equal(tr.state[:-1], res.state[:-1:50][: tr.state.shape[0] - 1])
     assert np.array_equal(tr.state[-1], batched.state[2])
+
+
+@pytest.mark.parametrize("name", ["hover", "paper-tuned-ins", "octo-x-rotor-out"])
+def test_stacked_work_rows_have_the_single_flights_types_and_start(name):
+    """``alloc_work(b, N)``: each row is a flight's own Work (same numba types, so the batch and
+    the single run share one compiled loop), and ``init_work`` on a row gives ``new_work``'s
+    initial condition; every field has its layout's shape."""
+    from numba import typeof
+
+    from octopid.kernel.env import row_of
+    from octopid.kernel.work import Work, alloc_work, init_work
+
+    b = octopid.load_scenario(name, ["timing.duration_s=0.5"]).compile().bundle
+    one = new_work(b)
+    stacked = alloc_work(b, 3)
+    assert all(a.shape[0] == 3 and a.flags.c_contiguous for a in stacked)
+    row = row_of(stacked, 2)
+    init_work(b, row)
+    assert typeof(row) == typeof(one)
+    assert one.s.tolist() == b.x0.tolist() and one.w.shape == b.w0.shape
+    assert one.ins.shape == b.ins_st0.shape and one.st.shape == b.st0.shape
+    for name_, a, r in zip(Work._fields, one, stacked, strict=True):
+        assert r[2].dtype == a.dtype and r[2].shape == a.shape, name_
+        # the initial condition is init_work's (scratch is zero until a step writes it)
+        assert np.array_equal(r[2], a, equal_nan=True), name_

@@ -7,10 +7,11 @@ Python as usual (``Scenario.compile()``, well under a millisecond), then
 arrays), so one :class:`StackedBundle` holds the whole batch.  The compiled kernel runs a
 ``prange`` over the flights; each iteration builds its flight's ``Bundle`` from row views of
 the stacked arrays (:func:`_row_bundle`, generated from the bundle's own field list, so a
-new bundle field needs nothing here), allocates its own work arrays and accumulator row,
-and calls the very same ``loop.run_steps`` a single flight runs, without logs.  Memory stays flat
-in the number of flights: the stacked parameters, one accumulator (``inflight.NACC``
-floats) and the final state per flight.
+new bundle field needs nothing here), sets its own row of the stacked work arrays
+(``work.alloc_work``, numpy) to its initial condition and calls the very same
+``loop.run_steps`` a single flight runs, without logs.  Memory per flight: the stacked
+parameters, the work arrays (about the size of the parameters), one accumulator
+(``inflight.NACC`` floats) and the final state; ``chunk`` bounds the work arrays.
 
 Each flight owns all of its mutable state, so a flight's numbers do not depend on the
 number of threads, the chunking, or the other flights of the batch: they are bit for bit
@@ -36,10 +37,11 @@ from ..flags import Status
 from ..vehicle.plant import P_NROT
 from . import inflight
 from .bundle import Bundle
+from .env import row_work
 from .loop import run_steps
 from .sim import run_bundle
 from .spec import kernel_spec
-from .work import IV_STEP, Logs, log_buffers, new_work
+from .work import IV_STEP, Logs, alloc_work, init_work, log_buffers
 
 __all__ = ["StackedBundle", "BatchResult", "BundleShapeError", "stack_bundles", "run_batch",
            "trace_flights"]
@@ -169,16 +171,18 @@ def _ov_row_bundle(sb, f):
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def _batch_kernel(spec, sb, logs, acc, status, rows, state, rotor_speed):
+def _batch_kernel(spec, sb, works, logs, acc, status, rows, state, rotor_speed):
     """Fly every flight of ``sb``; fill ``acc``, ``status``, ``rows``, ``state``, ``rotor_speed``.
 
-    ``logs`` are zero-row logs (nothing is logged); ``acc`` holds each flight's accumulator
-    with its inputs set (``inflight.new_accumulator``).
+    ``works`` are the flights' stacked work arrays (``work.alloc_work(b, N)``), set to each
+    flight's initial condition here; ``logs`` are zero-row logs (nothing is logged); ``acc``
+    holds each flight's accumulator with its inputs set (``inflight.new_accumulator``).
     """
     n = acc.shape[0]
     for f in prange(n):
         b = _row_bundle(sb, f)
-        wk = new_work(b)
+        wk = row_work(works, f)
+        init_work(b, wk)
         status[f] = run_steps(spec, b, wk, logs, acc[f], b.n_steps + 1)
         rows[f] = wk.iv[IV_STEP]
         state[f, :] = wk.s
@@ -269,7 +273,9 @@ def run_batch(bundles, hover_speed_rad_s, t_warmup_s=10.0, *, chunk: int | None 
         for i0 in range(0, n, step):
             sl = slice(i0, min(n, i0 + step))
             part = StackedBundle(*(np.ascontiguousarray(a[sl]) for a in sb)) if step < n else sb
-            _batch_kernel(spec, part, logs, acc[sl], status[sl], rows[sl], state[sl], w[sl])
+            works = alloc_work(_row_bundle(part, 0), sl.stop - sl.start)
+            _batch_kernel(spec, part, works, logs, acc[sl], status[sl], rows[sl], state[sl],
+                          w[sl])
     finally:
         numba.set_parallel_chunksize(old_chunk)
         if threads is not None:

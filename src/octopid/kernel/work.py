@@ -30,7 +30,7 @@ from .bundle import Bundle
 from .ins import NEST
 
 __all__ = ["Work", "Logs", "LOG_LAYOUT", "log_features", "log_bytes_per_step", "run_bytes",
-           "log_buffers", "new_work", "init_work"]
+           "log_buffers", "alloc_work", "new_work", "init_work"]
 
 ST_OK = int(Status.OK)
 ST_NONFINITE = int(Status.NONFINITE)
@@ -200,20 +200,40 @@ def _log_layout(N: int, n_rotors: int, features: frozenset):
 # --------------------------------------------------------------------------------------------
 
 
-@njit(cache=True, error_model="numpy")
-def new_work(b):
-    """Allocate the work arrays of one flight and set them to the initial condition."""
+def _work_layout(b) -> list[tuple[tuple[int, ...], type]]:
+    """(shape, dtype) of each :class:`Work` field of the flight ``b``, in field order: the one
+    place that says how large a flight's work arrays are."""
     n = int(b.plant[P_NROT])
-    nf = b.faults.shape[0]
-    wk = Work(np.empty(12), np.empty(n), np.empty(b.st0.shape), np.empty(b.ctrl_st0.shape),
-              np.empty(12), np.empty(NREF), np.empty(6), np.empty(4), np.empty(2), np.empty(n),
-              np.empty(n), np.empty(n), np.empty(b.plant.shape[0]), np.empty(n), np.empty(n),
-              np.zeros(nf, np.int8), np.zeros(3), np.empty(b.wind_st0.shape[0]),
-              np.empty(b.sensors_st0.shape[0]), np.empty(b.ins_st0.shape[0]),
-              np.empty(b.rng_seed.shape, np.uint64),
-              np.zeros(NIV, np.int64), np.zeros(NFV), np.empty(12), np.empty(n), np.empty(12),
-              np.empty(12), np.empty(12), np.empty(12), np.empty(12), np.zeros(AO_SIZE), np.empty(n),
-              np.empty(n), np.empty(n), np.empty(n))
+    f8 = np.float64
+    per_rotor = ("w", "w_cmd", "w_phys", "w_drag", "health", "stuck", "w_next", "s1", "s2", "s3",
+                 "wbuf")
+    fixed = {"s": 12, "s_meas": 12, "ref": NREF, "u": 6, "gamma": 4, "att": 2, "wind": 3,
+             "plant": b.plant.shape[0], "ws": b.wind_st0.shape[0], "ss": b.sensors_st0.shape[0],
+             "ins": b.ins_st0.shape[0], "fv": NFV, "s_next": 12, "k1": 12, "k2": 12, "k3": 12,
+             "k4": 12, "tmp": 12, "a6": AO_SIZE, **{name: n for name in per_rotor}}
+    special = {"st": (b.st0.shape, f8), "cst": (b.ctrl_st0.shape, f8),
+               "applied": ((b.faults.shape[0],), np.int8), "rng": (b.rng_seed.shape, np.uint64),
+               "iv": ((NIV,), np.int64)}
+    return [special[name] if name in special else ((fixed[name],), f8) for name in Work._fields]
+
+
+def alloc_work(b, flights: int | None = None) -> Work:
+    """Zeroed work arrays of the flight ``b`` (a :class:`~.bundle.Bundle`), or with ``flights``
+    the arrays of that many flights of its structure stacked along a leading flight axis
+    (C-contiguous: a row is a flight's own :class:`Work` of the same numba types,
+    ``kernel.env.row_work``).  :func:`init_work` then sets a flight's initial condition.
+
+    Allocated by numpy in Python, not in compiled code: a first run then does not compile an
+    allocator of 35 arrays (about 2 s of a cold start, issue 22).
+    """
+    lead = () if flights is None else (int(flights),)
+    return Work(*(np.zeros(lead + shape, dtype) for shape, dtype in _work_layout(b)))
+
+
+def new_work(b) -> Work:
+    """The work arrays of one flight, set to the bundle's initial condition (step 0):
+    :func:`alloc_work`, then :func:`init_work`."""
+    wk = alloc_work(b)
     init_work(b, wk)
     return wk
 
