@@ -1,10 +1,11 @@
 """Where a cold compile's seconds go: numba's own compile events, per function, exclusive of
 the functions it compiled on the way (so the column sums to the total).
 
-Flies ``SCENARIO`` for 0.01 s on an empty numba cache (a temporary folder) in this process
-and prints the functions compiled, the costliest first.  Not a test.
+Flies ``SCENARIO`` for 0.5 s (longer than a GNSS latency) on an empty numba cache (a
+temporary folder) in this process and prints the functions compiled, the costliest first.
+Not a test.
 
-    python benchmarks/profile_compile.py [paper] [--top 25] [--cli]
+    python benchmarks/profile_compile.py [paper] [--top 25] [--set KEY=VALUE ...] [--cli]
 
 ``--cli`` runs ``octopid run SCENARIO --no-plots`` in this process instead (what a first run
 compiles: the kernel and the preflight, metrics and output functions around it).
@@ -23,6 +24,8 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("scenario", nargs="?", default="paper")
     ap.add_argument("--top", type=int, default=25)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="a scenario override, as for 'octopid run --set' (repeatable)")
     ap.add_argument("--cli", action="store_true",
                     help="profile 'octopid run SCENARIO --no-plots' (the whole first run)")
     args = ap.parse_args()
@@ -57,11 +60,12 @@ def main() -> None:
         from octopid.cli import main as cli_main
 
         try:
-            cli_main(["run", args.scenario, "--no-plots", "--out", os.path.join(cache, "run")])
+            cli_main(["run", args.scenario, "--no-plots", "--out", os.path.join(cache, "run"),
+                      *(a for kv in args.set for a in ("--set", kv))])
         except SystemExit:
             pass
     else:
-        octopid.simulate(octopid.load_scenario(args.scenario, ["timing.duration_s=0.01"]))
+        octopid.simulate(octopid.load_scenario(args.scenario, ["timing.duration_s=0.5", *args.set]))
     load = " / ".join(f"{v:.1f}" for v in os.getloadavg())
     print(f"cold compile of {args.scenario}: {time.perf_counter() - t0:.1f} s wall, "
           f"{len(spent)} functions, load average {load}")

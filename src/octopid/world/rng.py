@@ -166,11 +166,12 @@ def _normal_tail(st):
             return ZIGGURAT_R + a
 
 
-@njit(cache=True, error_model="numpy", inline="always")
-def _normal(st):
-    """A standard normal draw (ziggurat, module docstring)."""
+@step_jit
+def _normal_rest(st, r):
+    """The rest of :func:`_normal` once the first draw ``r`` fell outside its layer's
+    rectangle (about 1 draw in 80): the tail, the wedge test, and the draws after a
+    rejection (a call, not inlined: it compiles once, not at each of the kernel's draws)."""
     while True:
-        r = _next_u64(st)
         i = int(r & _LOW8)
         negative = ((r >> _U8) & _BIT) != _BIT - _BIT
         j = r >> _U11
@@ -183,6 +184,20 @@ def _normal(st):
         # the wedge between the rectangle and the curve
         if _ZF[i] + _uniform(st) * (_ZF[i + 1] - _ZF[i]) < math.exp(-0.5 * x * x):
             return -x if negative else x
+        r = _next_u64(st)
+
+
+@step_jit
+def _normal(st):
+    """A standard normal draw (ziggurat, module docstring): the common case, a draw inside
+    its layer's rectangle, inlined; the rest in :func:`_normal_rest`."""
+    r = _next_u64(st)
+    i = int(r & _LOW8)
+    j = r >> _U11
+    if j < _ZK[i]:
+        x = float(j) * _ZW[i]
+        return -x if ((r >> _U8) & _BIT) != _BIT - _BIT else x
+    return _normal_rest(st, r)
 
 
 @step_jit

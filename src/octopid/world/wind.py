@@ -457,7 +457,7 @@ def wind_advance(wp, ws, rng):
                          + wp[b + FB_G + 2] * n0 + wp[b + FB_G + 3] * n1)
 
 
-@njit(cache=True, error_model="numpy", inline="always")
+@step_jit
 def _coefficients(r, order):
     """Phi (2x2) and G (2x2, lower, ``G G^T = Qd``) of a Dryden filter over one period on its
     normalised state, ``r = ts V / L`` (closed forms; 8 numbers, row-major Phi then G).
