@@ -45,6 +45,8 @@ from __future__ import annotations
 
 import math
 
+from numba import njit
+
 from ..jit import step_jit
 from .core import innovation_variance, quat_to_rot, scalar_update
 from .layout import (
@@ -242,7 +244,7 @@ def fuse_group(state, params, kind, z, rv, m):
     return FUSE_OK
 
 
-@step_jit
+@njit(cache=True, error_model="numpy", inline="always")
 def ekf_fuse_gnss(state, params, pos, vel, var_pos, var_vel):
     """Fuse a GNSS fix (world-frame position and velocity with per-axis variances) into the
     filter at its delayed horizon now, position first.  Returns the position result
@@ -256,7 +258,7 @@ def ekf_fuse_gnss(state, params, pos, vel, var_pos, var_vel):
     return a + 2 * b
 
 
-@step_jit
+@njit(cache=True, error_model="numpy", inline="always")
 def ekf_fuse_baro(state, params, height):
     """Fuse a barometric height (m, world z) into the filter at its delayed horizon now."""
     if state[ES_STATUS] != EKF_RUNNING:  # leave the state (scratch too) untouched
@@ -268,7 +270,7 @@ def ekf_fuse_baro(state, params, height):
     return fuse_group(state, params, T_BARO, z, r, 1)
 
 
-@step_jit
+@njit(cache=True, error_model="numpy", inline="always")
 def ekf_fuse_mag(state, params, field_body):
     """Fuse a magnetometer field vector (body frame) into the filter at its delayed horizon."""
     if state[ES_STATUS] != EKF_RUNNING:  # leave the state (scratch too) untouched
@@ -280,7 +282,7 @@ def ekf_fuse_mag(state, params, field_body):
     return fuse_group(state, params, T_MAG, field_body, r, 3)
 
 
-@step_jit
+@njit(cache=True, error_model="numpy", inline="always")
 def _fuse_slot(state, params, kind, a, base):
     """Fuse the measurement stored at ``a[base:]`` (a slot without its time)."""
     if kind == T_GNSS_POS:  # a GNSS slot: pos, vel, var_pos, var_vel
@@ -291,7 +293,7 @@ def _fuse_slot(state, params, kind, a, base):
     return ekf_fuse_mag(state, params, a[base : base + 3])
 
 
-@step_jit
+@njit(cache=True, error_model="numpy", inline="always")
 def _push(state, params, kind, ring, slot, t_meas, vals, n):
     """Common logic of the ``ekf_push_*`` functions (module docstring)."""
     if state[ES_STATUS] != EKF_RUNNING:
@@ -357,7 +359,7 @@ def ekf_push_mag(state, params, t_meas, field_body):
     return _push(state, params, T_MAG, int(params[EP_OFF_MAG]), MAG_SLOT, t_meas, v, 3)
 
 
-@step_jit
+@njit(cache=True, error_model="numpy", inline="always")
 def _drain(state, params, kind, ring, slot):
     K = int(params[EP_NMEAS])
     limit = state[ES_T] + 0.5 * params[EP_DT]
