@@ -1,13 +1,14 @@
-"""Many flights in one call: the single-flight kernel ``loop.run_steps`` under ``numba.prange``.
+"""Many flights in one call: the single-flight kernel ``loop.run_steps`` on a few threads.
 
 The flights of a batch share one scenario structure and differ in their numbers (payload,
 gains, wind, seeds, ...).  Each flight's :class:`~octopid.kernel.bundle.Bundle` is compiled in
 Python as usual (``Scenario.compile()``, well under a millisecond), then
 :func:`stack_bundles` stacks every field along a new leading axis (scalars become 1-D
-arrays), so one :class:`StackedBundle` holds the whole batch.  The compiled kernel runs a
-``prange`` over the flights; each iteration builds its flight's ``Bundle`` from row views of
-the stacked arrays (:func:`_row_bundle`, generated from the bundle's own field list, so a
-new bundle field needs nothing here), sets its own row of the stacked work arrays
+arrays), so one :class:`StackedBundle` holds the whole batch.  Python threads hand the
+flights, in blocks, to the compiled :func:`_fly_flights`, which runs without the GIL; for
+each flight it builds the flight's ``Bundle`` from row views of the stacked arrays
+(:func:`_row_bundle`, generated from the bundle's own field list, so a new bundle field
+needs nothing here), sets its own row of the stacked work arrays
 (``work.alloc_work``, numpy) to its initial condition and calls the very same
 ``loop.run_steps`` a single flight runs, without logs.  Memory per flight: the stacked
 parameters, the work arrays (about the size of the parameters), one accumulator
@@ -24,12 +25,13 @@ flew.
 
 from __future__ import annotations
 
+import threading
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, NamedTuple
 
 import numba
 import numpy as np
-from numba import njit, prange
+from numba import njit
 from numba.core import types
 from numba.extending import overload
 
@@ -170,23 +172,78 @@ def _ov_row_bundle(sb, f):
     return scope["impl"]
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def _batch_kernel(spec, sb, works, logs, acc, status, rows, state, rotor_speed):
-    """Fly every flight of ``sb``; fill ``acc``, ``status``, ``rows``, ``state``, ``rotor_speed``.
+@njit(cache=True, error_model="numpy", inline="always")
+def _fly_flight(spec, sb, works, logs, acc, f):
+    """Flight ``f`` of the batch from its initial condition to its end, in its own row of the
+    stacked work arrays; returns its status."""
+    b = _row_bundle(sb, f)
+    wk = row_work(works, f)
+    init_work(b, wk)
+    return run_steps(spec, b, wk, logs, acc[f], b.n_steps + 1)
+
+
+@njit(cache=True, error_model="numpy", nogil=True)
+def _fly_flights(spec, sb, works, logs, acc, status, start, stop):
+    """Fly the flights ``start .. stop - 1`` of ``sb``; fill their ``acc`` rows and ``status``
+    (the final state is in their rows of ``works``).
 
     ``works`` are the flights' stacked work arrays (``work.alloc_work(b, N)``), set to each
     flight's initial condition here; ``logs`` are zero-row logs (nothing is logged); ``acc``
     holds each flight's accumulator with its inputs set (``inflight.new_accumulator``).
+    Without the GIL: :func:`run_batch`'s threads call it side by side on disjoint flights.
     """
-    n = acc.shape[0]
-    for f in prange(n):
-        b = _row_bundle(sb, f)
-        wk = row_work(works, f)
-        init_work(b, wk)
-        status[f] = run_steps(spec, b, wk, logs, acc[f], b.n_steps + 1)
-        rows[f] = wk.iv[IV_STEP]
-        state[f, :] = wk.s
-        rotor_speed[f, :] = wk.w
+    for f in range(start, stop):
+        status[f] = _fly_flight(spec, sb, works, logs, acc, f)
+
+
+def _fly_threads(spec, sb, works, logs, acc, status, threads: int) -> None:
+    """Every flight of ``sb`` on ``threads`` threads, a block of flights at a time to whichever
+    thread is free (a diverged flight ends early: fixed shares would leave a thread idle).
+
+    Python threads calling the compiled :func:`_fly_flights` without the GIL, not a numba
+    ``prange``: numba's parfor passes analyse every operation of the loop body, and the
+    bundle's and the work's row tuples there made the parallel kernel 20-69 s of every
+    structure's cold compile; this is one function of about 10 s.  A KeyboardInterrupt
+    (in the main thread) stops the threads after the flights they are flying.
+    """
+    n = int(status.shape[0])
+    if threads <= 1 or n <= 1:
+        _fly_flights(spec, sb, works, logs, acc, status, 0, n)
+        return
+    # blocks of flights, about 16 per thread: dynamic enough, and the ~40 us of a call from
+    # Python (typing the tuples) is paid once per block
+    block = max(1, n // (16 * threads))
+    nxt = iter(range(0, n, block))
+    lock = threading.Lock()
+    stop = threading.Event()
+    errors: list[BaseException] = []
+
+    def worker() -> None:
+        try:
+            while not stop.is_set():
+                with lock:
+                    f = next(nxt, None)
+                if f is None:
+                    return
+                _fly_flights(spec, sb, works, logs, acc, status, f, min(n, f + block))
+        except BaseException as exc:  # noqa: BLE001 - re-raised in the calling thread
+            errors.append(exc)
+            stop.set()
+
+    pool = [threading.Thread(target=worker, name=f"octopid-batch-{k}", daemon=True)
+            for k in range(min(threads, n))]
+    for th in pool:
+        th.start()
+    try:
+        for th in pool:
+            th.join()
+    except BaseException:
+        stop.set()
+        for th in pool:
+            th.join()
+        raise
+    if errors:
+        raise errors[0]
 
 
 # --------------------------------------------------------------------------------------------
@@ -243,8 +300,8 @@ def run_batch(bundles, hover_speed_rad_s, t_warmup_s=10.0, *, chunk: int | None 
         Flights per kernel call (default: all).  A KeyboardInterrupt is honoured between two
         calls.  The results do not depend on it.
     threads : int, optional
-        numba threads for this call (default: numba's current setting).  The results do not
-        depend on it.
+        Threads flying the flights (default: ``numba.get_num_threads()``; at most numba's
+        ``NUMBA_NUM_THREADS``).  The results do not depend on it.
 
     Returns
     -------
@@ -261,25 +318,17 @@ def run_batch(bundles, hover_speed_rad_s, t_warmup_s=10.0, *, chunk: int | None 
     logs = log_buffers(0, n_rot)
     spec = kernel_spec(sb)
     step = n if chunk is None else max(1, int(chunk))
-    old = numba.get_num_threads()
-    if threads is not None:
-        # numba.config.NUMBA_NUM_THREADS, which numba's config loader sets through globals()
-        most = int(vars(numba.config)["NUMBA_NUM_THREADS"])
-        numba.set_num_threads(max(1, min(int(threads), most)))
-    # flights go to the threads one at a time: a diverged flight ends early, and static
-    # shares would leave threads idle (a with-block in the kernel would not cache)
-    old_chunk = numba.set_parallel_chunksize(1)
-    try:
-        for i0 in range(0, n, step):
-            sl = slice(i0, min(n, i0 + step))
-            part = StackedBundle(*(np.ascontiguousarray(a[sl]) for a in sb)) if step < n else sb
-            works = alloc_work(_row_bundle(part, 0), sl.stop - sl.start)
-            _batch_kernel(spec, part, works, logs, acc[sl], status[sl], rows[sl], state[sl],
-                          w[sl])
-    finally:
-        numba.set_parallel_chunksize(old_chunk)
-        if threads is not None:
-            numba.set_num_threads(old)
+    # at most numba's NUMBA_NUM_THREADS (which numba's config loader sets through globals())
+    most = int(vars(numba.config)["NUMBA_NUM_THREADS"])
+    n_threads = numba.get_num_threads() if threads is None else max(1, min(int(threads), most))
+    for i0 in range(0, n, step):
+        sl = slice(i0, min(n, i0 + step))
+        part = StackedBundle(*(np.ascontiguousarray(a[sl]) for a in sb)) if step < n else sb
+        works = alloc_work(_row_bundle(part, 0), sl.stop - sl.start)
+        _fly_threads(spec, part, works, logs, acc[sl], status[sl], n_threads)
+        rows[sl] = works.iv[:, IV_STEP]
+        state[sl] = works.s
+        w[sl] = works.w
     t_end = (rows - 1) * sb.ts
     return BatchResult(status=status, rows=rows, t_end_s=t_end, state=state, rotor_speed=w,
                        acc=acc)
