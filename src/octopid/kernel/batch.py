@@ -202,8 +202,9 @@ def _fly_threads(spec, sb, works, logs, acc, status, threads: int) -> None:
 
     Python threads calling the compiled :func:`_fly_flights` without the GIL, not a numba
     ``prange``: numba's parfor passes analyse every operation of the loop body, and the
-    bundle's and the work's row tuples there made the parallel kernel 20-69 s of every
-    structure's cold compile; this is one function of about 10 s.  A KeyboardInterrupt
+    bundle's and the work's row tuples there made the parallel kernel 17 s of every
+    structure's cold compile (69 s with the stacked work rows); this is one function of
+    6.7 s (docs/architecture.md).  A KeyboardInterrupt
     (in the main thread) stops the threads after the flights they are flying.
     """
     n = int(status.shape[0])
