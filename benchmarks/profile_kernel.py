@@ -15,6 +15,7 @@ before perf starts, so it does not swamp the profile.  Not a test; needs ``perf`
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import shutil
 import signal
@@ -24,6 +25,7 @@ import tempfile
 import time
 
 from numba.core import codegen as _codegen
+from numba.core.registry import CPUDispatcher as Dispatcher
 
 # numba hands a cached object file to LLVM and drops it; keep a copy to read its symbols
 _OBJECTS: dict[str, list[bytes]] = {}
@@ -52,19 +54,15 @@ from octopid.kernel.work import init_work, log_buffers, log_features, new_work  
 from octopid.vehicle.plant import P_NROT  # noqa: E402
 
 
-def perf_map(spec, path: str) -> int:
-    """Write the perf map of the ``run_steps`` kernel compiled for ``spec``; returns the
-    number of functions in it."""
-    for sig, cres in loop.run_steps.overloads.items():
-        if sig[0].spec == spec:
-            lib, entry = cres.library, cres.fndesc.llvm_func_name
-            break
-    else:
-        raise SystemExit(f"profile_kernel: no compiled kernel for {spec}")
+def _library_symbols(lib, entry: str) -> list[tuple[int, int, str]]:
+    """(address, size, name) of every function in one numba code library's object code,
+    placed by the address of its entry point ``entry``."""
     try:
         obj = lib._get_compiled_object()  # compiled in this process
     except (RuntimeError, ValueError):
-        obj = next(o for o in _OBJECTS.get(lib.name, []) if entry.encode() in o)
+        obj = next((o for o in _OBJECTS.get(lib.name, []) if entry.encode() in o), None)
+        if obj is None:
+            return []
     with tempfile.NamedTemporaryFile(suffix=".o") as f:
         f.write(obj)
         f.flush()
@@ -77,11 +75,33 @@ def perf_map(spec, path: str) -> int:
             syms.append((p[-3], int(p[0], 16), int(p[-2], 16), p[-1]))
     ee = lib._codegen._engine._ee
     base = {sec: ee.get_function_address(name) - off for sec, off, _, name in syms if name == entry}
+    return [(base[sec] + off, size, name) for sec, off, size, name in syms if sec in base]
+
+
+def perf_map(spec, path: str) -> int:
+    """Write the perf map of every numba function compiled or loaded in this process (the
+    ``run_steps`` kernel compiled for ``spec`` and the ``step_jit`` functions it calls, each
+    of which is a code library of its own); returns the number of functions in the
+    kernel's own library."""
+    if not any(sig[0].spec == spec for sig in loop.run_steps.overloads):
+        raise SystemExit(f"profile_kernel: no compiled kernel for {spec}")
+    seen, rows, n_kernel = set(), [], 0
+    for obj in gc.get_objects():
+        if not isinstance(obj, Dispatcher):
+            continue
+        for sig, cres in list(obj.overloads.items()):
+            lib = cres.library
+            if id(lib) in seen:
+                continue
+            seen.add(id(lib))
+            got = _library_symbols(lib, cres.fndesc.llvm_func_name)
+            rows += got
+            if obj is loop.run_steps and sig[0].spec == spec:
+                n_kernel = len(got)
     with open(path, "w") as out:
-        for sec, off, size, name in syms:
-            if sec in base:
-                out.write(f"{base[sec] + off:x} {size:x} {name}\n")
-    return len(syms)
+        for addr, size, name in sorted(set(rows)):
+            out.write(f"{addr:x} {size:x} {name}\n")
+    return n_kernel
 
 
 def _short(sym: str) -> str:
