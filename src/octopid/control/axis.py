@@ -16,7 +16,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit_inline
 from .expert import _expert_step
 from .layout import (
     AW,
@@ -65,7 +65,7 @@ __all__ = [
 ]
 
 
-@step_jit
+@step_jit_inline
 def axis_step(par, st, k, e, y, ts):
     """Advance one per-axis controller by one sample and return ``u(t)``.
 

@@ -22,7 +22,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit_inline
 from .cascade import cascade_step
 from .layout import (
     CTRL_CASCADE,
@@ -93,7 +93,7 @@ def external_step(cst, lim, u_out, gamma_out, att_ref_out):
 #   gamma_out (4,), att_ref_out (2,): outputs (the kind's controller outputs, the saturated
 #   wrench, the desired roll/pitch).
 
-@step_jit  # not inlined: compiled once, shared by every kernel
+@step_jit_inline
 def _cascade(s, ref, par, st, lim, ff, ctrl, cst, model_mass, model_g, model, ts, u_out,
              gamma_out, att_ref_out):
     return cascade_step(s, ref, par, st, lim, ff, model_mass, model_g, ts, u_out, gamma_out,

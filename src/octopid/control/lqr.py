@@ -50,7 +50,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit_inline
 from ..vehicle.model import MODEL_G, MODEL_MASS
 from .layout import (
     L_THRUST_MAX,
@@ -396,7 +396,7 @@ def _k_row(ctrl, row, e0, e1, e2, e3, e4, e5, e6, e7, e8, e9, e10, e11, e12, e13
             + ctrl[b + 12] * e12 + ctrl[b + 13] * e13 + ctrl[b + 14] * e14)
 
 
-@step_jit
+@step_jit_inline
 def lqr_step(s, ref, ctrl, cst, lim, mass, g, ts, u_out, gamma_out, att_out):
     """One control period of the LQR (module docstring).
 

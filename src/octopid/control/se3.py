@@ -57,7 +57,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit_inline
 from ..vehicle.model import MODEL_J
 from ..world.rotation import rotation_entries
 from .layout import (
@@ -231,7 +231,7 @@ def _clamp_integral(cst, j, e, ts, ki, ilim):
     return ki * i
 
 
-@step_jit
+@step_jit_inline
 def se3_step(s, ref, ctrl, cst, lim, mass, g, model, ts, u_out, gamma_out, att_out):
     """One control period of the geometric controller (module docstring, eq. (6)-(16)).
 

@@ -28,7 +28,7 @@ import numpy as np
 from numba import njit
 
 from ..control.layout import EXT_W, R_PSI, R_X, R_Y, R_Z, RULE
-from ..jit import step_jit
+from ..jit import step_jit, step_jit_inline
 from ..mission.trajectory import reference_into
 from ..vehicle.allocation import MODE_DIRECT, allocate_row, direct_row
 from ..vehicle.dynamics import (
@@ -140,17 +140,17 @@ def _ins_log_row(ins, insp, row):
     ins_log_row(ins, insp, row)
 
 
-@step_jit
+@step_jit_inline
 def _aero_sums(aero, w_drag, a6):
     aero_sums(aero, w_drag, a6)
 
 
-@step_jit
+@step_jit_inline
 def _accumulate_step(acc, t, ts, s, ref, flags, st, w_cmd, thrust, ctrl_kind, par):
     _accumulate(acc, t, ts, s, ref, flags, st, w_cmd, thrust, ctrl_kind, par)
 
 
-@step_jit
+@step_jit_inline
 def _reference(traj, t, ref):
     reference_into(traj, t, ref)
 
@@ -213,7 +213,7 @@ def _const_substep(spec, s, f, tx, ty, tz, plant, h, s_next, k1, k2, k3, k4, tmp
         rk4_const(s, f, tx, ty, tz, plant, h, s_next, k1, k2, k3, k4, tmp)
 
 
-@step_jit
+@step_jit_inline
 def _crashed(ground, s):
     return ground_contact(ground, s) == GROUND_CRASHED
 
@@ -249,7 +249,7 @@ def _physics(spec, i, ts, substeps, plant, aero, wind, ground, s, w, w_phys, w_d
     return ST_OK
 
 
-@step_jit
+@step_jit_inline
 def _log_row(i, ts, s, ref, att, u, st, gamma, w_cmd, iv, fv, l_t, l_state, l_ref, l_u,
              l_moments, l_thrust_cmd, l_thrust_sat, l_thrust, l_rotor_speed, l_sat, l_rule):
     l_t[i] = i * ts

@@ -29,7 +29,7 @@ import numpy as np
 from numba import njit
 
 from ..flags import Sat
-from ..jit import step_jit
+from ..jit import step_jit_inline
 from ..validate import count, real, show, vector
 from .airframe import Airframe, effectiveness_rank
 
@@ -172,7 +172,7 @@ def _interval(c1, a, c2, b, d, allocs, row, act, lo, hi, n):
     return v_lo, v_hi
 
 
-@step_jit
+@step_jit_inline
 def allocate_row(gamma, allocs, row, mode, w_out, u_rp, u_y, m0):
     """Rotor speeds (rad/s) into ``w_out`` for ``gamma = [f_T, tau_phi, tau_theta, tau_psi]``.
 
@@ -296,7 +296,7 @@ def direct_row(w_in, off, allocs, row, w_out):
     return flags
 
 
-@step_jit
+@step_jit_inline
 def _allocate(gamma, alloc, mode, w_out, u_rp, u_y, m0):
     """:func:`allocate_row` for one 1-D packed allocator ``alloc``."""
     return allocate_row(gamma, alloc.reshape((1, alloc.shape[0])), 0, mode, w_out, u_rp, u_y, m0)

@@ -21,7 +21,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit_inline
 from ..memory import check_bytes
 from ..validate import count, real, show, vector
 from ..world.aero import AE_ON, AO_F, AO_M, aero_trig
@@ -126,7 +126,7 @@ def _rigid_body_trig(s, cph, sph, cth, sth, cps, sps, f, tx, ty, tz, plant, out)
     out[11] = plant[P_JINV + 6] * mx + plant[P_JINV + 7] * my + plant[P_JINV + 8] * mz
 
 
-@step_jit
+@step_jit_inline
 def _derivative(s, w, plant, out):
     """d(state)/dt for rotor speeds ``w`` (rad/s)."""
     f, tx, ty, tz = wrench_of_speeds(plant, w)
@@ -137,7 +137,7 @@ def _derivative(s, w, plant, out):
 _NO_AERO = np.zeros(1)
 
 
-@step_jit
+@step_jit_inline
 def _stage(s, f, tx, ty, tz, plant, drag, ap, wind, a6, out):
     """d(state)/dt at one RK4 stage: the rigid body (eq. 1-7) plus, with ``drag``, the drag of
     ``world.aero`` (world force, body moment) on the same attitude (trigonometry shared).
@@ -191,14 +191,14 @@ def _rk4(s, w0, wh, w1, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, a6):
         out[i] = s[i] + h6 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@step_jit
+@step_jit_inline
 def rk4_const_aero(s, f, tx, ty, tz, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, a6):
     """One RK4 step with a constant rotor wrench and drag (``world.aero``); into ``out``."""
     w = (f, tx, ty, tz)
     _rk4(s, w, w, w, plant, dt, out, k1, k2, k3, k4, tmp, ap, wind, a6)
 
 
-@step_jit
+@step_jit_inline
 def rk4_const(s, f, tx, ty, tz, plant, dt, out, k1, k2, k3, k4, tmp):
     """One classical RK4 step with a constant wrench and no drag; result written to ``out``
     (the arithmetic of :func:`rk4_const_aero` with the drag off, without its code)."""
@@ -259,7 +259,7 @@ def _half_decay(dt, tau):
     return math.exp(-0.5 * dt / tau) if tau > 0.0 else 0.0
 
 
-@step_jit
+@step_jit_inline
 def rk4_lag_aero(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf, ap, wind,
                   a6):
     """RK4 step with the motor dynamics solved exactly (:func:`motor_speed`): a first-order
@@ -311,7 +311,7 @@ def esc_command(plant, i, ts, w_cmd, w_held):
     return w_cmd
 
 
-@step_jit
+@step_jit_inline
 def _rk4_lag(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf):
     """:func:`rk4_lag_aero` without drag."""
     rk4_lag_aero(s, w0, w_cmd, plant, dt, out, w_out, k1, k2, k3, k4, tmp, wbuf, _NO_AERO,
