@@ -90,6 +90,29 @@ def test_coefficients_are_the_exact_discretisation(order, r):
     np.testing.assert_allclose(G @ G.T, Qd, rtol=1e-8, atol=0.0)
 
 
+def _series_forty_terms(r):
+    """The order-2 coefficients of ``r < 0.5`` with all 40 terms of the power series summed."""
+    e, q00 = math.exp(-r), -0.5 * math.expm1(-2.0 * r)
+    term, s01, s11 = 1.0, 0.0, 0.0
+    for n in range(40):
+        s01 += term / (n + 2)
+        s11 += term / (n + 3)
+        term *= -2.0 * r / (n + 1)
+    g00 = math.sqrt(q00)
+    g10 = r * r * s01 / g00
+    return [e, 0.0, r * e, e, g00, 0.0, g10, math.sqrt(max(r * r * r * s11 - g10 * g10, 0.0))]
+
+
+def test_the_series_stops_early_without_changing_a_bit():
+    # the kernel leaves the series once a term is under 1e-17 of the sums (ts V / L is about
+    # 1e-5 in flight: 3 terms instead of 40); the sums must be those of all 40 terms exactly
+    rng = np.random.default_rng(3)
+    rs = np.concatenate([10.0 ** rng.uniform(-14.0, math.log10(0.5), 20_000),
+                         [1e-300, 1e-9, 0.25, np.nextafter(0.5, 0.0)]])
+    for r in rs:
+        assert list(dryden_coefficients(float(r), 2)) == _series_forty_terms(float(r)), r
+
+
 def _n_eff(n, rho):
     return n / (1.0 + 2.0 * float(np.sum(rho**2)))
 

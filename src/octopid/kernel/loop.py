@@ -120,17 +120,17 @@ def _control(spec, i, ts, traj, plant, model, allocs, alloc_mode, par, lim, ff, 
     fv[FV_F_CMD] = f_cmd
 
 
-@step_jit
+@step_jit_inline
 def _wind_sample(wp, ws, t, wind):
     wind_sample(wp, ws, t, wind)
 
 
-@step_jit
+@step_jit_inline
 def _wind_advance(wp, ws, rng, s):
     wind_advance_at(wp, ws, rng, s)
 
 
-@step_jit
+@step_jit_inline
 def _sense_state(sp, ss, rng, s, s_meas):
     sense_state(sp, ss, rng, s, s_meas)
 

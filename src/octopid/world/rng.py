@@ -38,7 +38,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit, step_jit_inline
 from ._check import count
 
 __all__ = [
@@ -187,7 +187,7 @@ def _normal_rest(st, r):
         r = _next_u64(st)
 
 
-@step_jit
+@step_jit_inline
 def _normal(st):
     """A standard normal draw (ziggurat, module docstring): the common case, a draw inside
     its layer's rectangle, inlined; the rest in :func:`_normal_rest`."""

@@ -83,7 +83,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit, step_jit_inline
 from ._check import finite_float, finite_vector
 from .dryden import (  # noqa: F401  (the turbulence parameters, importable from here as before)
     FT_M,
@@ -457,7 +457,7 @@ def wind_advance(wp, ws, rng):
                          + wp[b + FB_G + 2] * n0 + wp[b + FB_G + 3] * n1)
 
 
-@step_jit
+@step_jit_inline
 def _coefficients(r, order):
     """Phi (2x2) and G (2x2, lower, ``G G^T = Qd``) of a Dryden filter over one period on its
     normalised state, ``r = ts V / L`` (closed forms; 8 numbers, row-major Phi then G).
@@ -483,6 +483,10 @@ def _coefficients(r, order):
             s01 += term / (n + 2)
             s11 += term / (n + 3)
             term *= -2.0 * r / (n + 1)
+            # the terms fall in magnitude (2r / (n + 1) < 1): once one is below 1e-17 of
+            # s11 < s01 (under half an ulp of either) no later one changes the sums, bit for bit
+            if abs(term) < 1e-17 * s11:
+                break
         q01 = r * r * s01
         q11 = r * r * r * s11
     else:
