@@ -71,7 +71,7 @@ import math
 
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit_inline
 from .layout import (
     L_THRUST_MAX,
     L_THRUST_MIN,
@@ -167,7 +167,7 @@ def _constrain_xy(ax, ay, bx, by, vmax):
     return ax + ux * k, ay + uy * k
 
 
-@step_jit
+@step_jit_inline
 def position_control(s, ref, ctrl):
     """Stage 1, ``_positionControl``: the velocity setpoint (m/s, world z up)."""
     pvx = ctrl[PX4_POS_P] * (ref[R_X] - s[0])
@@ -178,7 +178,7 @@ def position_control(s, ref, ctrl):
     return vx, vy, vz
 
 
-@step_jit
+@step_jit_inline
 def acceleration_control(ax, ay, az, ctrl, g):
     """Stage 3a, ``_accelerationControl`` + ``limitTilt``: the normalised thrust vector.
 
@@ -209,7 +209,7 @@ def acceleration_control(ax, ay, az, ctrl, g):
     return bx * t, by * t, bz * t, t, tilted, at_min
 
 
-@step_jit
+@step_jit_inline
 def _thrust_limits(tx, ty, tz, ctrl):
     """Stage 3b, vertical priority with a horizontal margin (``_velocityControl``)."""
     tmax = ctrl[PX4_THR_MAX]
@@ -238,7 +238,7 @@ def _qmul(aw, ax, ay, az, bw, bx, by, bz):
             aw * bz + ax * by - ay * bx + az * bw)
 
 
-@step_jit
+@step_jit_inline
 def euler_to_quat(phi, theta, psi):
     """ZYX Euler angles -> the body-to-world quaternion ``(w, x, y, z)`` of Rz Ry Rx."""
     cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
@@ -248,7 +248,7 @@ def euler_to_quat(phi, theta, psi):
             cy * sp * cr + sy * cp * sr, sy * cp * cr - cy * sp * sr)
 
 
-@step_jit
+@step_jit_inline
 def _dcm_to_quat(r00, r01, r02, r10, r11, r12, r20, r21, r22):
     """Rotation matrix -> unit quaternion (w, x, y, z), w >= 0 (Shepperd's method)."""
     tr = r00 + r11 + r22
@@ -269,7 +269,7 @@ def _dcm_to_quat(r00, r01, r02, r10, r11, r12, r20, r21, r22):
     return q
 
 
-@step_jit
+@step_jit_inline
 def thrust_to_attitude(tx, ty, tz, yaw):
     """Stage 4, ``bodyzToAttitude``: the attitude setpoint quaternion and its ZYX roll, pitch."""
     n2 = tx * tx + ty * ty + tz * tz
@@ -295,7 +295,7 @@ def thrust_to_attitude(tx, ty, tz, yaw):
     return q, math.atan2(b2z, b3z), -math.asin(min(max(b1z, -1.0), 1.0))
 
 
-@step_jit
+@step_jit_inline
 def attitude_rate_setpoint(q, qd, ctrl):
     """Stage 5, ``AttitudeControl::update``: the body-rate setpoint (rad/s, FLU) for the
     attitude ``q`` and setpoint ``qd`` (unit quaternions ``(w, x, y, z)``, body to world)."""
@@ -339,7 +339,7 @@ def attitude_rate_setpoint(q, qd, ctrl):
     return r0, r1, r2
 
 
-@step_jit
+@step_jit_inline
 def rate_control(j, rate, rate_sp, ang_acc, ctrl, cst, ts):
     """Stage 6, ``RateControl::update`` for body axis ``j``: the normalised torque.
 
@@ -362,7 +362,7 @@ def rate_control(j, rate, rate_sp, ang_acc, ctrl, cst, ts):
     return u, uc
 
 
-@step_jit
+@step_jit_inline
 def px4_step(s, ref, ctrl, cst, lim, g, ts, u_out, gamma_out, att_out):
     """One control period of the PX4 cascade (module docstring, stages 1-6).
 

@@ -49,7 +49,7 @@ import math
 
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit, step_jit_inline
 from .layout import (
     E_BA,
     E_BG,
@@ -74,7 +74,7 @@ from .layout import (
 )
 
 
-@step_jit
+@step_jit_inline
 def quat_mul(a0, a1, a2, a3, b0, b1, b2, b3):
     """Hamilton product ``a (x) b`` (Solà Sec. 1.2.2), as a 4-tuple."""
     return (a0 * b0 - a1 * b1 - a2 * b2 - a3 * b3,
@@ -83,7 +83,7 @@ def quat_mul(a0, a1, a2, a3, b0, b1, b2, b3):
             a0 * b3 + a1 * b2 - a2 * b1 + a3 * b0)
 
 
-@step_jit
+@step_jit_inline
 def quat_exp(v0, v1, v2):
     """``Exp(v)`` of a rotation vector (Solà Sec. 2.4, the capitalised exponential map), as a 4-tuple."""
     ang = math.sqrt(v0 * v0 + v1 * v1 + v2 * v2)
@@ -93,7 +93,7 @@ def quat_exp(v0, v1, v2):
     return (math.cos(0.5 * ang), s * v0, s * v1, s * v2)
 
 
-@step_jit
+@step_jit_inline
 def quat_log(q0, q1, q2, q3):
     """``Log(q)``: the rotation vector of a unit quaternion (Solà Sec. 2.4), as a 3-tuple."""
     if q0 < 0.0:
@@ -105,7 +105,7 @@ def quat_log(q0, q1, q2, q3):
     return (s * q1, s * q2, s * q3)
 
 
-@step_jit
+@step_jit_inline
 def quat_to_rot(q0, q1, q2, q3, R):
     """Rotation matrix of a unit quaternion into ``R`` (3x3; Solà Sec. 2.4)."""
     R[0, 0] = q0 * q0 + q1 * q1 - q2 * q2 - q3 * q3
@@ -119,7 +119,7 @@ def quat_to_rot(q0, q1, q2, q3, R):
     R[2, 2] = q0 * q0 - q1 * q1 - q2 * q2 + q3 * q3
 
 
-@step_jit
+@step_jit_inline
 def euler_to_quat(phi, theta, psi):
     """Quaternion of ``R = Rz(psi) Ry(theta) Rx(phi)`` (the 12-state's ZYX angles)."""
     cr, sr = math.cos(0.5 * phi), math.sin(0.5 * phi)
@@ -131,7 +131,7 @@ def euler_to_quat(phi, theta, psi):
             sy * cp * cr - cy * sp * sr)
 
 
-@step_jit
+@step_jit_inline
 def quat_to_euler(q0, q1, q2, q3):
     """ZYX angles ``(phi, theta, psi)`` of ``R(q) = Rz(psi) Ry(theta) Rx(phi)``."""
     r20 = 2.0 * (q1 * q3 - q0 * q2)
@@ -142,7 +142,7 @@ def quat_to_euler(q0, q1, q2, q3):
     return (math.atan2(r21, r22), -math.asin(min(1.0, max(-1.0, r20))), math.atan2(r10, r00))
 
 
-@step_jit
+@step_jit_inline
 def nominal_step(x, dth0, dth1, dth2, dv0, dv1, dv2, dt, g, R):
     """Advance the nominal state ``x`` (NX) by one IMU delta (Solà eq. (260)); ``R`` is a 3x3
     scratch that receives ``R(q)`` at the start of the step.  Returns the bias-corrected delta
@@ -236,7 +236,7 @@ def covariance_step(P, out, W, ABC, params, R, a0, a1, a2, b0, b1, b2, dt):
     symmetrise(out)
 
 
-@step_jit
+@step_jit_inline
 def gnss_error_decay(params, dt):
     """``a_n = exp(-dt / tau)`` per axis of the GNSS error state (0 for tau = 0: white; 1 with
     the augmentation off), as a 3-tuple."""
@@ -247,7 +247,7 @@ def gnss_error_decay(params, dt):
             math.exp(-dt / t2) if t2 > 0.0 else 0.0)
 
 
-@step_jit
+@step_jit_inline
 def symmetrise(P):
     for i in range(NE):
         for j in range(i + 1, NE):
@@ -256,7 +256,7 @@ def symmetrise(P):
             P[j, i] = m
 
 
-@step_jit
+@step_jit_inline
 def finite_positive_diagonal(P, eps):
     """True if every entry of ``P`` is finite and every variance ``> eps`` (the O(n^2) test
     run after every prediction; the Cholesky test :func:`positive_definite` every
@@ -331,7 +331,7 @@ def _row_dot(P, i, h, n, j1, j2):
     return t
 
 
-@step_jit
+@step_jit_inline
 def innovation_variance(P, h, r):
     """``S = h P h^T + r`` for a row ``h`` (15)."""
     n, j1, j2 = _row_support(h)

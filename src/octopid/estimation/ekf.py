@@ -49,7 +49,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit, step_jit_inline
 from .core import (
     covariance_step,
     euler_to_quat,
@@ -145,7 +145,7 @@ EO_T = 38  # time the output is valid at, s
 EO_SIZE = 39
 
 
-@step_jit
+@step_jit_inline
 def _wrap(a):
     return (a + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -210,7 +210,7 @@ def ekf_align_yaw(state, params, accel_mean, yaw0, pos0, vel0, t0):
     state[ES_STATUS] = EKF_RUNNING
 
 
-@step_jit
+@step_jit_inline
 def mag_yaw(params, phi, theta, field_body):
     """Yaw from a body-frame field vector after tilt compensation with ``phi``, ``theta``:
     ``h = Ry(theta) Rx(phi) m_b = Rz(psi)^T m_w``, so ``psi = angle(m_w) - angle(h)`` in the
@@ -241,7 +241,7 @@ def ekf_align(state, params, accel_mean, mag_mean, pos0, vel0, t0):
     ekf_align_yaw(state, params, accel_mean, mag_yaw(params, phi, theta, mag_mean), pos0, vel0, t0)
 
 
-@step_jit
+@step_jit_inline
 def _finite_imu(dtheta, dvel, dt):
     ok = math.isfinite(dt) and dt > 0.0
     for i in range(3):
@@ -249,7 +249,7 @@ def _finite_imu(dtheta, dvel, dt):
     return ok
 
 
-@step_jit
+@step_jit_inline
 def ekf_accumulate_imu(state, params, dtheta, dvel, dt, out7):
     """Add one IMU sample (delta angle ``dtheta``, delta velocity ``dvel``, body frame, over
     ``dt`` s) to the accumulator.  Returns True when a filter period is complete, with
@@ -407,7 +407,7 @@ def ekf_step_imu(state, params, dtheta, dvel, dt):
     return True
 
 
-@step_jit
+@step_jit_inline
 def ekf_output(state, params, out):
     """The estimate of now into ``out`` (``EO_SIZE``, layout ``EO_*``): the output predictor's
     state advanced with the IMU samples accumulated since the last filter step; Euler angles
@@ -417,7 +417,7 @@ def ekf_output(state, params, out):
     ekf_output_sd(state, out)
 
 
-@step_jit
+@step_jit_inline
 def ekf_output_sd(state, out):
     """The 1-sigma entries ``EO_SD_*`` of :func:`ekf_output` (they change only when the
     covariance does: after a filter step or a fusion)."""
@@ -429,7 +429,7 @@ def ekf_output_sd(state, out):
         out[EO_SD_BA + i] = math.sqrt(max(0.0, state[ES_P + (E_BA + i) * (NE + 1)]))
 
 
-@step_jit
+@step_jit_inline
 def ekf_output_state(state, params, out):
     """:func:`ekf_output` without the 1-sigma entries (left as they are in ``out``)."""
     x = state[ES_SCR + SCR_XO : ES_SCR + SCR_XO + NX]  # scratch: no allocation per call

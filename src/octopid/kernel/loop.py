@@ -135,7 +135,7 @@ def _sense_state(sp, ss, rng, s, s_meas):
     sense_state(sp, ss, rng, s, s_meas)
 
 
-@step_jit
+@step_jit_inline
 def _ins_log_row(ins, insp, row):
     ins_log_row(ins, insp, row)
 

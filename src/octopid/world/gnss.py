@@ -58,7 +58,7 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit_inline
 from ._check import finite_float
 from ._suite import axes, gauss_markov, profile_lookup, sample_every, steps_of
 from .rng import STREAM_GNSS, _normal, seed_state
@@ -254,7 +254,7 @@ def _in_outage(params, t):
     return False
 
 
-@step_jit
+@step_jit_inline
 def gnss_sample(params, state, rng, step, s, out):
     """GNSS output at control step ``step`` (``t = step ts``) into ``out`` (``GNSS_OUT_SIZE``).
 

@@ -91,7 +91,7 @@ import math
 import numpy as np
 from numba import njit
 
-from ..jit import step_jit
+from ..jit import step_jit_inline
 from ._suite import _body_from_world, axes, gauss_markov, matrix3, profile_lookup, sample_every
 from .rng import STREAM_IMU, _normal, seed_state
 
@@ -374,7 +374,7 @@ def _imu_axis(params, state, rng, blk, j, x0, x1, x2, nsat):
     return nsat
 
 
-@step_jit
+@step_jit_inline
 def imu_sample(params, state, rng, step, s, acc_world, out):
     """IMU output at control step ``step`` (``t = step ts``) into ``out`` (``IMU_OUT_SIZE``).
 

@@ -39,7 +39,7 @@ import math
 
 import numpy as np
 
-from ..jit import step_jit
+from ..jit import step_jit_inline
 from ._check import finite_float
 from ._suite import _body_from_world, axes, matrix3, profile_lookup, sample_every
 from .rng import STREAM_MAG, _normal, seed_state
@@ -142,7 +142,7 @@ def new_mag_state(params, seed, stream=STREAM_MAG):
     return np.zeros(MAG_STATE_SIZE), seed_state(seed, stream)
 
 
-@step_jit
+@step_jit_inline
 def mag_sample(params, state, rng, step, s, out):
     """Body-frame field (T) at control step ``step`` into ``out[0:3]``; ``s`` the true 12-state.
     Returns 1 on a new sample (``step % every == 0``), else 0 (``out`` held; zeros before the
