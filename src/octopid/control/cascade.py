@@ -135,9 +135,9 @@ def cascade_step(s, ref, par, st, lim, ff, mass, g, ts, u_out, gamma_out, att_re
     theta = s[7]
     psi = s[8]
     # The six axes run in one loop with a single call site of ``axis_step`` (the Expert PID
-    # with its rules, or the classic PID), a call and not inlined (inlined, the cascade took
-    # 9.2 s of a cold compile; as a call 1.4 s and 1.9 s for axis_step; its kernel-speed
-    # effect is not settled: docs/architecture.md).  The order of the arithmetic is that of
+    # with its rules, or the classic PID), typed once and inlined by LLVM (``step_jit_inline``;
+    # inlined by numba, the cascade took 9.2 s of a cold compile, typed once 1.4 s and 1.9 s
+    # for axis_step: docs/architecture.md).  The order of the arithmetic is that of
     # the cascade, written out: x, y, their feed-forward, eq. 29, z, its feed-forward,
     # eq. 23, then phi, theta, psi.
     phi_d = 0.0
