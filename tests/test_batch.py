@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 import pytest
 
@@ -132,6 +134,12 @@ def test_accumulated_error_matches_the_logged_flight(flights, batched):
     m = batched.metrics()
     assert m["rms_3d_m"][0] == pytest.approx(np.sqrt(np.mean(e ** 2)), rel=1e-12)
     assert m["max_3d_m"][0] == e.max()
+    # the max tilt (the accumulator keeps the min of cos(phi) cos(theta), one acos at the end)
+    # is the max over the logged rows of each row's tilt, bit for bit
+    tilt = max(math.acos(min(max(math.cos(p) * math.cos(q), -1.0), 1.0))
+               for p, q in res.state[:, 6:8].tolist())
+    assert m["max_tilt_deg"][0] == math.degrees(tilt)
+    assert tilt > 0.01  # the helix tilts the vehicle
 
 
 @pytest.mark.parametrize("chunk, threads", [(None, 1), (2, 2), (3, None), (1, 2)])

@@ -41,7 +41,9 @@ ACC_N = 2  #: control steps counted after the warm-up
 ACC_SUM_E2 = 3  #: sum of the squared 3-D position error after the warm-up, m^2
 ACC_MAX_E = 4  #: max 3-D position error after the warm-up, m
 ACC_N_ALL = 5  #: every control step
-ACC_MAX_TILT = 6  #: max tilt angle acos(cos(phi) cos(theta)) over the flight, rad
+#: min over the flight of cos(phi) cos(theta) (clipped to [-1, 1]); the max tilt angle is its
+#: acos, taken once in :func:`summarize` (acos falls as its argument rises)
+ACC_MIN_COS_TILT = 6
 ACC_ROTOR_SAT = 7  #: steps with a rotor at a speed limit (Sat.ROTOR)
 ACC_ANY_SAT = 8  #: steps with any saturation flag
 ACC_SUM_THRUST = 9  #: sum of the produced thrust, N
@@ -73,6 +75,7 @@ def new_accumulator(t_warmup_s: float, hover_speed_rad_s: float) -> np.ndarray:
     acc[ACC_T_WARMUP] = float(t_warmup_s)
     acc[ACC_HOVER_W] = float(hover_speed_rad_s)
     acc[ACC_MAX_E] = 0.0
+    acc[ACC_MIN_COS_TILT] = 1.0  # no tilt yet
     return acc
 
 
@@ -81,10 +84,9 @@ def _accumulate(acc, t, ts, s, ref, flags, st, w_cmd, thrust, ctrl_kind, par):
     """Add control step ``t`` (the state and the control computed from it) to ``acc``;
     ``ctrl_kind`` and ``par`` (the bundle's) tell which axes an Expert PID flies."""
     acc[ACC_N_ALL] += 1.0
-    c = math.cos(s[6]) * math.cos(s[7])
-    tilt = math.acos(min(max(c, -1.0), 1.0))
-    if tilt > acc[ACC_MAX_TILT]:
-        acc[ACC_MAX_TILT] = tilt
+    c = min(max(math.cos(s[6]) * math.cos(s[7]), -1.0), 1.0)
+    if c < acc[ACC_MIN_COS_TILT]:  # the largest tilt so far (its acos: at the end)
+        acc[ACC_MIN_COS_TILT] = c
     if flags & _SAT_ROTOR:
         acc[ACC_ROTOR_SAT] += 1.0
     if flags != 0:
@@ -133,7 +135,7 @@ def summarize(acc: np.ndarray) -> dict[str, float]:
     out = {
         "rms_3d_m": math.sqrt(acc[ACC_SUM_E2] / n) if n > 0 else nan,
         "max_3d_m": acc[ACC_MAX_E] if n > 0 else nan,
-        "max_tilt_deg": math.degrees(acc[ACC_MAX_TILT]) if n_all > 0 else nan,
+        "max_tilt_deg": math.degrees(math.acos(acc[ACC_MIN_COS_TILT])) if n_all > 0 else nan,
         "rotor_sat_share": acc[ACC_ROTOR_SAT] / n_all if n_all > 0 else nan,
         "any_sat_share": acc[ACC_ANY_SAT] / n_all if n_all > 0 else nan,
         "thrust_mean_N": acc[ACC_SUM_THRUST] / n_all if n_all > 0 else nan,
