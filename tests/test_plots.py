@@ -4,9 +4,12 @@ data, nothing outside the canvas, equal 3-D scaling, zoom panels, comparison sca
 
 from __future__ import annotations
 
+import contextlib
 import math
+import os
 import struct
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -690,3 +693,43 @@ def test_figure_shares_deal_every_figure_once():
     assert figure_shares(names, cpus=8) == two  # at most two drawing processes
     assert figure_shares(names[:1], cpus=2) == [names[:1]]
     assert sorted(n for share in figure_shares(names) for n in share) == sorted(names)
+
+
+def _children() -> set[int]:
+    """The live child processes of this one (Linux /proc)."""
+    kids: set[int] = set()
+    for task in Path(f"/proc/{os.getpid()}/task").iterdir():
+        with contextlib.suppress(OSError):
+            kids |= {int(c) for c in (task / "children").read_text().split()}
+    return kids
+
+
+@pytest.mark.skipif(not hasattr(os, "fork") or not Path("/proc/self/task").exists(),
+                    reason="needs fork and /proc")
+def test_drawers_started_before_the_flight_draw_its_figures_byte_for_byte(run, ok_dir, tmp_path):
+    from octopid.commands.drawing import start_drawers
+
+    before = _children()
+    drawers = start_drawers()
+    assert drawers is not None and len(_children() - before) == drawers.n
+    wait = drawers.draw(run, tmp_path, formats=("png",))
+    paths = wait()
+    out, one = ok_dir
+    assert [p.name for p in paths] == [p.name for p in one]  # plot_all's order
+    for p in paths:  # the files one process draws
+        assert p.read_bytes() == (out / p.name).read_bytes(), p.name
+    drawers.cancel()  # a no-op once the figures are in
+    assert _children() - before == set()
+
+
+@pytest.mark.skipif(not hasattr(os, "fork") or not Path("/proc/self/task").exists(),
+                    reason="needs fork and /proc")
+def test_drawers_never_handed_a_flight_stop_and_draw_nothing(tmp_path):
+    from octopid.commands.drawing import start_drawers
+
+    before = _children()
+    drawers = start_drawers()
+    assert drawers is not None
+    drawers.cancel()  # the run failed before its flight was in
+    assert _children() - before == set()
+    assert list(tmp_path.iterdir()) == []

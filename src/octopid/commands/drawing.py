@@ -9,28 +9,138 @@ files are those :func:`octopid.output.figures.plot_all` writes in one process (e
 the same code from the same flight; ``tests/test_cli.py`` compares them byte for byte), and
 the paths come back in its order: figure by figure, format by format.
 
+``octopid run`` starts its drawing processes before it flies (:func:`start_drawers`): they
+import matplotlib while this one loads the kernel and flies, and are handed the flight when
+it is in (pickled through a pipe, under a megabyte for the paper's mission), which takes
+matplotlib's import (about 0.4 s in each drawing process) off the run's critical path.
+
 Imports the output layer and :mod:`.process`.
 """
 
 from __future__ import annotations
 
+import contextlib
 import os
+import pickle
+import threading
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ..output.figures import figure_names, plot_all
 from .process import in_child
 
-__all__ = ["figure_shares", "start_figures"]
+__all__ = ["figure_shares", "start_figures", "start_drawers", "Drawers"]
+
+
+def _cpus() -> int:
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
 
 
 def figure_shares(names: Sequence[str], cpus: int | None = None) -> list[tuple[str, ...]]:
     """The figures ``names`` dealt to the drawing processes: one per CPU (``cpus``, default
     those this process may use), at most two, each with every other figure."""
     if cpus is None:
-        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+        cpus = _cpus()
     n = max(1, min(2, cpus, len(names)))
     return [tuple(names[i::n]) for i in range(n)]
+
+
+def _sorted_paths(paths: list[Path], names: Sequence[str]) -> list[Path]:
+    order = {name: i for i, name in enumerate(names)}
+    return sorted(paths, key=lambda path: order[path.stem])  # stable: formats stay in order
+
+
+def _import_matplotlib() -> None:
+    """What :func:`plot_all` imports first (matplotlib's figure, the Agg canvas, the 3-D axes)."""
+    import matplotlib.backends.backend_agg  # noqa: F401
+    import matplotlib.figure  # noqa: F401
+    import mpl_toolkits.mplot3d  # noqa: F401
+
+
+def _read_all(fd: int) -> bytes:
+    with os.fdopen(fd, "rb") as fh:
+        return fh.read()
+
+
+class Drawers:
+    """Drawing processes started before the flight (:func:`start_drawers`).
+
+    ``draw(result, out_dir, formats)`` hands them the flight and returns ``wait`` as
+    :func:`start_figures` does; ``cancel()`` stops them (a no-op once their figures are in),
+    for a ``finally``.
+    """
+
+    def __init__(self, n: int):
+        self.n = n
+        pipes = [os.pipe() for _ in range(n)]
+        self._jobs = [w for _, w in pipes]
+
+        def serve(k: int, r: int) -> tuple[list[Path], list[str]]:
+            for fd in self._jobs:  # the parent's ends (a copy of each is in every child)
+                with contextlib.suppress(OSError):
+                    os.close(fd)
+            got: list[bytes] = []  # read while matplotlib imports, so the parent never waits
+            reader = threading.Thread(target=lambda: got.append(_read_all(r)), daemon=True)
+            reader.start()
+            _import_matplotlib()
+            reader.join()
+            job = got[0] if got else b""
+            if not job:  # the parent gave up before the flight was in
+                return [], []
+            result, out_dir, formats = pickle.loads(job)
+            names = figure_names(result)
+            shares = figure_shares(names, self.n)
+            share = shares[k] if k < len(shares) else ()
+            return list(plot_all(result, out_dir, formats=formats, only=share)), list(names)
+
+        self._waits: list[Callable] = []
+        try:
+            for k, (r, _) in enumerate(pipes):
+                self._waits.append(in_child(lambda k=k, r=r: serve(k, r)))
+        except BaseException:  # a fork failed or a Ctrl-C: stop those started
+            self.cancel()
+            raise
+        finally:
+            for r, _ in pipes:
+                os.close(r)
+
+    def draw(self, result, out_dir, formats=("png",)) -> Callable[..., list[Path]]:
+        job = pickle.dumps((result, Path(out_dir), tuple(formats)), protocol=pickle.HIGHEST_PROTOCOL)
+        for fd in self._jobs:
+            with contextlib.suppress(BrokenPipeError), open(fd, "wb", closefd=True) as fh:
+                fh.write(job)  # a process that died says so in wait()
+        self._jobs = []
+
+        def wait(cancel: bool = False) -> list[Path]:
+            if cancel:
+                self.cancel()
+                return []
+            drawn: list[Path] = []
+            names: list[str] = []
+            for w in self._waits:
+                paths, names_k = w()
+                drawn += paths
+                names = names_k or names
+            return _sorted_paths(drawn, names)
+
+        return wait
+
+    def cancel(self) -> None:
+        for fd in self._jobs:  # not handed a flight: they read an empty job and stop
+            with contextlib.suppress(OSError):
+                os.close(fd)
+        self._jobs = []
+        for w in self._waits:
+            w(cancel=True)
+
+
+def start_drawers() -> Drawers | None:
+    """Start the drawing processes of a flight not flown yet (one per CPU this process may
+    use, at most two): they import matplotlib and wait for :meth:`Drawers.draw`.  None where
+    fork is unavailable (then :func:`start_figures` draws in this process)."""
+    if not hasattr(os, "fork"):
+        return None
+    return Drawers(max(1, min(2, _cpus())))
 
 
 def start_figures(result, out_dir, formats=("png",)) -> Callable[..., list[Path]]:
@@ -46,14 +156,12 @@ def start_figures(result, out_dir, formats=("png",)) -> Callable[..., list[Path]
         return list(plot_all(result, out_dir, formats=formats, only=share))  # the paths
 
     waits = [in_child(lambda share=share: draw(share)) for share in figure_shares(names)]
-    order = {name: i for i, name in enumerate(names)}
 
     def wait(cancel: bool = False) -> list[Path]:
         if cancel:
             for w in waits:
                 w(cancel=True)
             return []
-        drawn = [path for w in waits for path in w()]
-        return sorted(drawn, key=lambda path: order[path.stem])  # stable: formats stay in order
+        return _sorted_paths([path for w in waits for path in w()], names)
 
     return wait

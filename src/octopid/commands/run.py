@@ -37,7 +37,7 @@ from ..scenario.core import load_scenario
 from ..scenario.fly import simulate
 from ..study.folders import csv_every_default
 from .compiling import announcing_compiles
-from .drawing import start_figures
+from .drawing import start_drawers, start_figures
 from .process import check_stopping, console
 
 __all__ = ["run", "Flown", "report", "summary_table", "default_run_folder",
@@ -156,17 +156,22 @@ def run(args) -> Flown:
                    csv_bytes(rows, n_rotors) + export_bytes(args.formats, rows, n_rotors) + 20e6,
                    f"expected a larger --csv-every (now {every}), a shorter run, or another --out")
         work = folder.work  # every file of the run goes here; it becomes `out` at commit
-        # a Ctrl-C swallowed while numba compiles is raised; a compile says so on stderr
-        with checking_compiles(check_stopping), announcing_compiles(kernel_spec(sc.compile().bundle)):
-            result = simulate(sc)
-        check_stopping()  # ... and one swallowed in the last compile
-        metrics = compute_metrics(result)
-
-        # the figures are drawn in forked processes (drawing.start_figures: one per CPU, at
-        # most two) while this one writes the data
-        figs = tuple(f for f in args.formats if f not in DATA_FORMATS) or ("png",)
-        plotting = None if args.no_plots else start_figures(result, work, formats=figs)
+        # the figures are drawn in forked processes (drawing.start_drawers: one per CPU, at
+        # most two), started now so that they import matplotlib while this one flies, and
+        # handed the flight once it is in; meanwhile this one writes the data
+        drawers = None if args.no_plots else start_drawers()
+        plotting = None
         try:
+            # a Ctrl-C swallowed while numba compiles is raised; a compile says so on stderr
+            with checking_compiles(check_stopping), announcing_compiles(kernel_spec(sc.compile().bundle)):
+                result = simulate(sc)
+            check_stopping()  # ... and one swallowed in the last compile
+            metrics = compute_metrics(result)
+            figs = tuple(f for f in args.formats if f not in DATA_FORMATS) or ("png",)
+            if drawers is not None:
+                plotting = drawers.draw(result, work, formats=figs)
+            elif not args.no_plots:  # no fork here: drawn in this process
+                plotting = start_figures(result, work, formats=figs)
             files = [
                 write_timeseries_csv(work / "timeseries.csv", result, every=every),
                 write_json(work / "metrics.json", metrics),
@@ -183,6 +188,8 @@ def run(args) -> Flown:
         finally:
             if plotting is not None:
                 plotting(cancel=True)  # no-op once the figures are in
+            if drawers is not None:
+                drawers.cancel()  # not handed a flight (an error, a Ctrl-C): they stop
         folder.commit()
     return Flown(scenario=sc, result=result, metrics=metrics, files=files, out=out,
                  t_start=t_start, page=Path(out) / "report.html" if args.html else None)
