@@ -27,7 +27,7 @@ from ..output.figures import FORMATS
 from ..output.pages import read_run_dir
 from ..scenario.fly import simulate
 from .compiling import announcing_compiles
-from .drawing import start_figures
+from .drawing import start_drawers, start_figures
 from .process import check_stopping, console
 
 __all__ = ["plot", "FORMATS"]
@@ -38,19 +38,26 @@ def plot(args) -> int:
     t0 = time.perf_counter()
     d = Path(args.run_dir)
     sc, written = read_run_dir(d)  # ValueError: one line naming the folder or the file
-    with checking_compiles(check_stopping), announcing_compiles(kernel_spec(sc.compile().bundle)):
-        result = simulate(sc)
-    check_stopping()
-    flown = json.loads(json.dumps(json_ready(compute_metrics(result)), allow_nan=False))
-    if flown != written:
-        raise ValueError(
-            f"{str(d / 'metrics.json')!r}: the flight of the folder's scenario.toml gives other "
-            "metrics (a run of another octopid version, or an edited file); expected the "
-            "folder of a run of this version (run it again)")
-    drawing = start_figures(result, d, formats=args.formats)  # in up to two processes
+    # the drawing processes (up to two) import matplotlib while this one flies
+    drawers = start_drawers()
     try:
-        files = drawing()
+        with checking_compiles(check_stopping), announcing_compiles(kernel_spec(sc.compile().bundle)):
+            result = simulate(sc)
+        check_stopping()
+        flown = json.loads(json.dumps(json_ready(compute_metrics(result)), allow_nan=False))
+        if flown != written:
+            raise ValueError(
+                f"{str(d / 'metrics.json')!r}: the flight of the folder's scenario.toml gives "
+                "other metrics (a run of another octopid version, or an edited file); expected "
+                "the folder of a run of this version (run it again)")
+        drawing = (drawers.draw(result, d, formats=args.formats) if drawers is not None
+                   else start_figures(result, d, formats=args.formats))
+        try:
+            files = drawing()
+        finally:
+            drawing(cancel=True)  # no-op once the figures are in
     finally:
-        drawing(cancel=True)  # no-op once the figures are in
+        if drawers is not None:
+            drawers.cancel()  # not handed a flight (an error, a Ctrl-C): they stop
     console().print(f"{len(files)} figures in {d} ({time.perf_counter() - t0:.2f} s)")
     return 0
