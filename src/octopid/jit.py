@@ -18,10 +18,10 @@ every caller. The call goes, and so do the dozens of scalar arguments numba pass
 array. numba's ``inline="always"`` instead types and lowers the callee again at every call
 site, which made the cascade 9.2 s of a cold compile. The step chain (RK4, controllers,
 mixer, world, the EKF's leaves) uses it: the kernel ratio of paper-tuned went from 0.64 to
-0.69-0.80 with the same compile time (docs/architecture.md, "What is inlined"). numba passes
-``forceinline`` on to a function compiled on the way from inside one so marked
-(``flags.inherit_if_not_set``). That changes the speed, not a result: inlining does not
-reorder arithmetic.
+0.69-0.80 with the same compile time (docs/architecture.md, "What is inlined"). A function
+that numba first compiles while it compiles one so marked may inherit ``forceinline``
+(``flags.inherit_if_not_set``). That changes speed, not a result: inlining does not reorder
+arithmetic.
 
 Layer: foundation (numba only).
 """
