@@ -39,7 +39,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
 )
 
 #: third-party modules that may be imported inside a function (heavy, needed by few commands)
-LAZY = frozenset({"plotly", "dask", "distributed", "matplotlib", "gymnasium", "pyarrow",
+LAZY = frozenset({"plotly", "dask", "distributed", "matplotlib", "mpl_toolkits",  # matplotlib's 3-D axes
+                  "gymnasium", "pyarrow",
                   "pandas", "scipy", "control", "tomli_w", "rich", "mcap", "mcap_protobuf",
                   "foxglove_schemas_protobuf", "google", "cma"})
 
