@@ -35,9 +35,6 @@ __all__ = ["step_jit", "step_jit_inline"]
 #: ``@step_jit``: ``njit(cache=True, error_model="numpy")`` without reference counting
 step_jit = njit(cache=True, error_model="numpy", _nrt=False)  # type: ignore[call-overload]
 
-#: ``@step_jit_inline``: :data:`step_jit` whose machine code LLVM inlines into each caller
-#: (``forceinline``: the function is typed and lowered once, and LLVM's ``alwaysinline``
-#: copies its optimised IR into the callers; numba's ``inline="always"`` instead re-types
-#: and lowers its numba IR again at every call site)
+#: ``@step_jit_inline``: :data:`step_jit` that LLVM inlines into each caller (module docstring)
 step_jit_inline = njit(cache=True, error_model="numpy", _nrt=False,  # type: ignore[call-overload]
                        forceinline=True)

@@ -29,19 +29,24 @@ from pathlib import Path
 from ..output.figures import figure_names, plot_all
 from .process import in_child
 
-__all__ = ["figure_shares", "start_figures", "start_drawers", "Drawers"]
+__all__ = ["figure_shares", "start_figures", "start_drawers", "Drawers", "MAX_DRAWERS"]
 
 
-def _cpus() -> int:
-    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+#: drawing processes at most
+MAX_DRAWERS = 2
+
+
+def _drawers(cpus: int | None = None) -> int:
+    """Drawing processes for ``cpus`` CPUs (default: those this process may use)."""
+    if cpus is None:
+        cpus = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+    return max(1, min(MAX_DRAWERS, cpus))
 
 
 def figure_shares(names: Sequence[str], cpus: int | None = None) -> list[tuple[str, ...]]:
     """The figures ``names`` dealt to the drawing processes: one per CPU (``cpus``, default
     those this process may use), at most two, each with every other figure."""
-    if cpus is None:
-        cpus = _cpus()
-    n = max(1, min(2, cpus, len(names)))
+    n = max(1, min(_drawers(cpus), len(names)))
     return [tuple(names[i::n]) for i in range(n)]
 
 
@@ -75,7 +80,7 @@ class Drawers:
         pipes = [os.pipe() for _ in range(n)]
         self._jobs = [w for _, w in pipes]
 
-        def serve(k: int, r: int) -> tuple[list[Path], list[str]]:
+        def serve(k: int, r: int) -> list[Path]:
             for fd in self._jobs:  # the parent's ends (a copy of each is in every child)
                 with contextlib.suppress(OSError):
                     os.close(fd)
@@ -86,12 +91,11 @@ class Drawers:
             reader.join()
             job = got[0] if got else b""
             if not job:  # the parent gave up before the flight was in
-                return [], []
+                return []
             result, out_dir, formats = pickle.loads(job)
-            names = figure_names(result)
-            shares = figure_shares(names, self.n)
+            shares = figure_shares(figure_names(result), self.n)
             share = shares[k] if k < len(shares) else ()
-            return list(plot_all(result, out_dir, formats=formats, only=share)), list(names)
+            return list(plot_all(result, out_dir, formats=formats, only=share))
 
         self._waits: list[Callable] = []
         try:
@@ -110,18 +114,13 @@ class Drawers:
             with contextlib.suppress(BrokenPipeError), open(fd, "wb", closefd=True) as fh:
                 fh.write(job)  # a process that died says so in wait()
         self._jobs = []
+        names = figure_names(result)
 
         def wait(cancel: bool = False) -> list[Path]:
             if cancel:
                 self.cancel()
                 return []
-            drawn: list[Path] = []
-            names: list[str] = []
-            for w in self._waits:
-                paths, names_k = w()
-                drawn += paths
-                names = names_k or names
-            return _sorted_paths(drawn, names)
+            return _sorted_paths([path for w in self._waits for path in w()], names)
 
         return wait
 
@@ -140,7 +139,7 @@ def start_drawers() -> Drawers | None:
     fork is unavailable (then :func:`start_figures` draws in this process)."""
     if not hasattr(os, "fork"):
         return None
-    return Drawers(max(1, min(2, _cpus())))
+    return Drawers(_drawers())
 
 
 def start_figures(result, out_dir, formats=("png",)) -> Callable[..., list[Path]]:

@@ -40,6 +40,7 @@ def plot(args) -> int:
     sc, written = read_run_dir(d)  # ValueError: one line naming the folder or the file
     # the drawing processes (up to two) import matplotlib while this one flies
     drawers = start_drawers()
+    drawing = None
     try:
         with checking_compiles(check_stopping), announcing_compiles(kernel_spec(sc.compile().bundle)):
             result = simulate(sc)
@@ -52,11 +53,10 @@ def plot(args) -> int:
                 "the folder of a run of this version (run it again)")
         drawing = (drawers.draw(result, d, formats=args.formats) if drawers is not None
                    else start_figures(result, d, formats=args.formats))
-        try:
-            files = drawing()
-        finally:
-            drawing(cancel=True)  # no-op once the figures are in
+        files = drawing()
     finally:
+        if drawing is not None:
+            drawing(cancel=True)  # no-op once the figures are in
         if drawers is not None:
             drawers.cancel()  # not handed a flight (an error, a Ctrl-C): they stop
     console().print(f"{len(files)} figures in {d} ({time.perf_counter() - t0:.2f} s)")
