@@ -213,3 +213,29 @@ def test_stacked_work_rows_have_the_single_flights_types_and_start(name):
         assert r[2].dtype == a.dtype and r[2].shape == a.shape, name_
         # the initial condition is init_work's (scratch is zero until a step writes it)
         assert np.array_equal(r[2], a, equal_nan=True), name_
+
+
+@pytest.mark.parametrize("threads", [2, 3, 4])
+def test_flight_shares_hand_out_every_flight_once_far_apart(threads):
+    """The batch threads' scheduler (``batch.FlightShares``): in any order of requests every
+    flight is handed out exactly once, in blocks, and each thread starts at the front of its
+    own contiguous share (flights far apart in the stacked work arrays)."""
+    rng = np.random.default_rng(threads)
+    for n in [*range(1, 40), 100, 1000]:
+        k = min(threads, n)
+        shares = batch.FlightShares(n, k)
+        firsts = [shares.take(j) for j in range(k)]
+        assert [f[0] for f in firsts] == [j * n // k for j in range(k)]
+        got = [range(*f) for f in firsts]
+        active = list(range(k))
+        while active:
+            j = int(rng.choice(active))
+            block = shares.take(j)
+            if block is None:
+                active.remove(j)
+                continue
+            assert block[0] < block[1] <= n
+            got.append(range(*block))
+        flown = sorted(f for r in got for f in r)
+        assert flown == list(range(n))
+        assert shares.take(0) is None

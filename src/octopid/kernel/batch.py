@@ -196,9 +196,35 @@ def _fly_flights(spec, sb, works, logs, acc, status, start, stop):
         status[f] = _fly_flight(spec, sb, works, logs, acc, f)
 
 
+class FlightShares:
+    """The flights ``0 .. n - 1`` dealt to ``threads`` threads (:func:`_fly_threads`): thread
+    ``k`` owns ``[k n / threads, (k + 1) n / threads)`` and takes blocks from its front
+    (up to a quarter of what is left, at most 16); once its share is done it takes the last
+    flight of the share with the most left.  Every flight is handed out exactly once."""
+
+    def __init__(self, n: int, threads: int):
+        self._shares = [[k * n // threads, (k + 1) * n // threads] for k in range(threads)]
+        self._lock = threading.Lock()
+
+    def take(self, k: int) -> tuple[int, int] | None:
+        """The next block ``(start, stop)`` for thread ``k``, or None when every flight is out."""
+        with self._lock:
+            own = self._shares[k]
+            left = own[1] - own[0]
+            if left > 0:
+                start = own[0]
+                own[0] += max(1, min(16, left // 4))
+                return start, own[0]
+            other = max(self._shares, key=lambda sh: sh[1] - sh[0])
+            if other[0] < other[1]:
+                other[1] -= 1
+                return other[1], other[1] + 1
+            return None
+
+
 def _fly_threads(spec, sb, works, logs, acc, status, threads: int) -> None:
-    """Every flight of ``sb`` on ``threads`` threads, a block of flights at a time to whichever
-    thread is free (a diverged flight ends early: fixed shares would leave a thread idle).
+    """Every flight of ``sb`` on ``threads`` threads (a diverged flight ends early: fixed shares
+    would leave a thread idle, so the threads share the flights as they go).
 
     Python threads calling the compiled :func:`_fly_flights` without the GIL, not a numba
     ``prange``: numba's parfor passes analyse every operation of the loop body, and the
@@ -206,33 +232,43 @@ def _fly_threads(spec, sb, works, logs, acc, status, threads: int) -> None:
     structure's cold compile (69 s with the stacked work rows); this is one function of
     6.7 s (docs/architecture.md).  A KeyboardInterrupt
     (in the main thread) stops the threads after the flights they are flying.
+
+    **Far apart in memory.**  The flights' work arrays are stacked (``works.s`` is (N, 12),
+    ``works.att`` (N, 2), ...), so the rows of neighbouring flights share cache lines, and two
+    threads writing them at every step pass those lines back and forth (false sharing): with
+    the flights dealt one by one in order, two threads flew 16 paper-tuned flights at 2.75 and
+    1.2 M steps/s in two runs, each paired in one process with this scheduler: 3.57 and
+    3.2 M (medians of 6; in the second run one thread flew 1.69 M, and two threads with
+    arrays of their own 3.26 M: the false sharing is gone).  So each thread starts on a
+    contiguous share of its own (thread ``k`` at flight ``k n / threads``) and takes its next
+    flights from the front of its share; a thread whose share is done takes the last flight
+    of the share with the most left, the flight farthest from the one its owner is flying.
+    From its own share a thread takes a block of up to a quarter of what is left there (at
+    most 16 flights): a call from Python costs about 40 us (typing the tuples), once per
+    block (:class:`FlightShares`).
     """
     n = int(status.shape[0])
     if threads <= 1 or n <= 1:
         _fly_flights(spec, sb, works, logs, acc, status, 0, n)
         return
-    # blocks of flights, about 16 per thread: dynamic enough, and the ~40 us of a call from
-    # Python (typing the tuples) is paid once per block
-    block = max(1, n // (16 * threads))
-    nxt = iter(range(0, n, block))
-    lock = threading.Lock()
+    k_threads = min(threads, n)
+    shares = FlightShares(n, k_threads)
     stop = threading.Event()
     errors: list[BaseException] = []
 
-    def worker() -> None:
+    def worker(k: int) -> None:
         try:
             while not stop.is_set():
-                with lock:
-                    f = next(nxt, None)
-                if f is None:
+                got = shares.take(k)
+                if got is None:
                     return
-                _fly_flights(spec, sb, works, logs, acc, status, f, min(n, f + block))
+                _fly_flights(spec, sb, works, logs, acc, status, got[0], got[1])
         except BaseException as exc:  # noqa: BLE001 - re-raised in the calling thread
             errors.append(exc)
             stop.set()
 
-    pool = [threading.Thread(target=worker, name=f"octopid-batch-{k}", daemon=True)
-            for k in range(min(threads, n))]
+    pool = [threading.Thread(target=worker, args=(k,), name=f"octopid-batch-{k}", daemon=True)
+            for k in range(k_threads)]
     for th in pool:
         th.start()
     try:
