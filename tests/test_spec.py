@@ -41,12 +41,16 @@ def test_each_preset_compiles_only_what_it_uses():
     assert _spec("paper", ["airframe.motor_time_constant_s=0.05"]).lag
     assert not _spec("paper", ["ground.enabled=false"]).ground
     assert _spec("paper-tuned-noisy").state_sensors
+    # the mixer: the clip mixer is in every kernel, the prioritized one only where it flies
+    assert not _spec("paper").prioritized
+    assert _spec("paper", ["allocation.mode='prioritized'"]).prioritized
 
 
 def test_the_label_names_the_structure():
     assert KernelSpec(CTRL_CASCADE).label() == "cascade"
     assert KernelSpec(CTRL_PX4, wind=True, aero=True).label() == "px4+wind+aero"
-    assert FEATURES == ("faults", "wind", "aero", "lag", "ground", "state_sensors", "ins")
+    assert FEATURES == ("faults", "wind", "aero", "lag", "ground", "state_sensors", "ins",
+                        "prioritized")
 
 
 def test_a_batch_spec_is_the_union_of_its_flights():
@@ -56,6 +60,9 @@ def test_a_batch_spec_is_the_union_of_its_flights():
                                         "airframe.motor_time_constant_s=0.03"]).compile().bundle
     assert spec_of(batch.stack_bundles([a, b])) == KernelSpec(CTRL_CASCADE, lag=True)
     assert spec_of(batch.stack_bundles([a, a])) == KernelSpec(CTRL_CASCADE)
+    c = octopid.load_scenario("paper", ["timing.duration_s=0.1", "ground.enabled=false",
+                                        "allocation.mode='prioritized'"]).compile().bundle
+    assert spec_of(batch.stack_bundles([a, c])) == KernelSpec(CTRL_CASCADE, prioritized=True)
 
 
 WIDE_CASES = [

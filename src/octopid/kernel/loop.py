@@ -30,7 +30,7 @@ from numba import njit
 from ..control.layout import EXT_W, R_PSI, R_X, R_Y, R_Z, RULE
 from ..jit import step_jit, step_jit_inline
 from ..mission.trajectory import reference_into
-from ..vehicle.allocation import MODE_DIRECT, allocate_row, direct_row
+from ..vehicle.allocation import MODE_DIRECT, MODES, clip_row, direct_row, prioritized_row
 from ..vehicle.dynamics import (
     P_B,
     esc_command,
@@ -70,6 +70,8 @@ from .work import (
 )
 
 __all__ = ["run_steps", "divergence_check"]
+
+MODE_CLIP = MODES["clip"]
 
 
 # The step functions take plain arrays, not the Bundle / Work tuples, and they and this loop
@@ -114,8 +116,11 @@ def _control(spec, i, ts, traj, plant, model, allocs, alloc_mode, par, lim, ff, 
                                model[MODEL_G], model, ts, u, gamma, att)
     if alloc_mode == MODE_DIRECT:  # rotor speeds set by the caller (octopid.gym): no mixer
         flags |= direct_row(cst, EXT_W, allocs, iv[IV_DETECTED], w_cmd)
-    else:
-        flags |= allocate_row(gamma, allocs, iv[IV_DETECTED], alloc_mode, w_cmd, s1, s2, s3)
+    elif alloc_mode == MODE_CLIP:
+        flags |= clip_row(gamma, allocs, iv[IV_DETECTED], w_cmd)
+    else:  # the prioritized mixer, compiled only into the kernels of flights that use it
+        flags |= int(when(spec, "prioritized", prioritized_row,
+                          (gamma, allocs, iv[IV_DETECTED], w_cmd, s1, s2, s3)))
     iv[IV_FLAGS] = flags
     fv[FV_F_CMD] = f_cmd
 

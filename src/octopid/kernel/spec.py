@@ -4,10 +4,11 @@ numba compiles one machine-code version of a function per tuple of argument *typ
 kernels (:func:`.loop.run_steps` and the batch and gym kernels that call it) take a
 :class:`KernelSpec` as their first argument; its numba type (:class:`KernelSpecType`) carries
 the scenario's structure -- the controller kind, how the controller senses the state, which
-world features are on.  So every structure compiles its own specialisation of the one loop,
-containing only the functions that structure calls, and numba's cache keeps each on its own
-key (the signature): ``octopid run paper`` compiles the cascade and the plain plant, not the
-EKF, the PX4 cascade, the wind or the drag.
+world features are on, which mixer.  So every structure compiles its own specialisation of
+the one loop, containing only the functions that structure calls, and numba's cache keeps
+each on its own key (the signature): ``octopid run paper`` compiles the cascade, the clip
+mixer and the plain plant, not the EKF, the PX4 cascade, the wind, the drag or the
+prioritized mixer.
 
 The choice is made while numba types the loop, by the gates below (``numba.extending.overload``
 with the spec's type in hand):
@@ -34,8 +35,11 @@ from numba import types
 from numba.extending import NativeValue, models, overload, register_model, typeof_impl, unbox
 
 from ..control.dispatch import CONTROLLER_NAMES, STEP_OF_KIND
+from ..vehicle.allocation import MODES
 from ..vehicle.plant import P_MOTOR_DYN
 from ..world.aero import AE_ON
+
+MODE_PRIORITIZED = MODES["prioritized"]
 
 __all__ = ["KernelSpec", "KernelSpecType", "spec_of", "kernel_spec", "KERNEL_ENV", "when", "unless",
            "control_law", "FEATURES"]
@@ -57,6 +61,7 @@ class KernelSpec:
     ground: bool = False  #: a ground plane (``world.ground``)
     state_sensors: bool = False  #: ``[sensors] kind = "state"``: a noisy copy of the state
     ins: bool = False  #: the sensor suite and the EKF (``kernel.ins``)
+    prioritized: bool = False  #: the prioritized mixer (``allocation.mode = "prioritized"``)
 
     def label(self) -> str:
         """Short, stable text naming the structure, e.g. ``cascade+wind+aero``."""
@@ -81,6 +86,7 @@ def spec_of(b) -> KernelSpec:
         n_faults = b.faults.shape[0]
         aero_on = b.aero.shape[0] > AE_ON and bool(b.aero[AE_ON] != 0.0)
         lag = bool(b.plant[P_MOTOR_DYN] != 0.0)
+        prioritized = int(b.alloc_mode) == MODE_PRIORITIZED
     else:  # a stacked batch: the union over its flights
         aero = np.atleast_2d(b.aero)
         plant = np.atleast_2d(b.plant)
@@ -93,6 +99,7 @@ def spec_of(b) -> KernelSpec:
         n_faults = b.faults.shape[1] if stacked else b.faults.shape[0]
         aero_on = aero.shape[1] > AE_ON and bool(np.any(aero[:, AE_ON] != 0.0))
         lag = bool(np.any(plant[:, P_MOTOR_DYN] != 0.0))
+        prioritized = bool(np.any(np.asarray(b.alloc_mode) == MODE_PRIORITIZED))
     return KernelSpec(
         controller=controller,
         faults=n_faults > 0,
@@ -102,6 +109,7 @@ def spec_of(b) -> KernelSpec:
         ground=b.ground.shape[-1] > 0,
         state_sensors=b.sensors.shape[-1] > 0,
         ins=b.ins.shape[-1] > 0,
+        prioritized=prioritized,
     )
 
 

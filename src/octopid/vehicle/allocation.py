@@ -180,7 +180,18 @@ def allocate_row(gamma, allocs, row, mode, w_out, u_rp, u_y, m0):
     sequence are indexed, never sliced).  ``u_rp``, ``u_y``, ``m0`` are scratch arrays of
     length n.  Returns the saturation
     flags (``SAT_*`` bits; 0 when every rotor is strictly inside its limits).
+    ``mode`` 0 is :func:`clip_row`, 1 :func:`prioritized_row` (the flight kernel calls the two
+    directly, so a kernel compiles only the mixer its flights use: ``kernel.spec``).
     """
+    if mode == 0:
+        return clip_row(gamma, allocs, row, w_out)
+    return prioritized_row(gamma, allocs, row, w_out, u_rp, u_y, m0)
+
+
+@step_jit_inline
+def clip_row(gamma, allocs, row, w_out):
+    """``allocation.mode = "clip"``: eq. 20 then eq. 22 on every rotor independently
+    (:func:`allocate_row`'s arguments and result)."""
     n = int(allocs[row, A_N])
     wmin = allocs[row, A_WMIN]
     wmax = allocs[row, A_WMAX]
@@ -189,24 +200,34 @@ def allocate_row(gamma, allocs, row, mode, w_out, u_rp, u_y, m0):
     act = A_M + 4 * n  # the active flags follow the n x 4 mixer matrix
     T = gamma[0]
     flags = 0
-    if mode == 0:
-        # eq. 20 then eq. 22 on every rotor independently
-        for k in range(n):
-            if allocs[row, act + k] == 0.0:
-                w_out[k] = 0.0
-                continue
-            m = A_M + 4 * k
-            U = allocs[row, m] * T + allocs[row, m + 1] * gamma[1] + allocs[row, m + 2] * gamma[2]
-            U += allocs[row, A_M + 4 * k + 3] * gamma[3]
-            if U >= hi:
-                U = hi
-                flags |= SAT_ROTOR
-            elif U <= lo:
-                U = lo
-                flags |= SAT_ROTOR
-            w_out[k] = math.sqrt(U)
-        return flags
+    for k in range(n):
+        if allocs[row, act + k] == 0.0:
+            w_out[k] = 0.0
+            continue
+        m = A_M + 4 * k
+        U = allocs[row, m] * T + allocs[row, m + 1] * gamma[1] + allocs[row, m + 2] * gamma[2]
+        U += allocs[row, A_M + 4 * k + 3] * gamma[3]
+        if U >= hi:
+            U = hi
+            flags |= SAT_ROTOR
+        elif U <= lo:
+            U = lo
+            flags |= SAT_ROTOR
+        w_out[k] = math.sqrt(U)
+    return flags
 
+
+@step_jit_inline
+def prioritized_row(gamma, allocs, row, w_out, u_rp, u_y, m0):
+    """``allocation.mode = "prioritized"``: roll/pitch > thrust > yaw (:func:`allocate_row`'s
+    arguments and result; ``u_rp``, ``u_y``, ``m0`` scratch of length n)."""
+    n = int(allocs[row, A_N])
+    wmin = allocs[row, A_WMIN]
+    wmax = allocs[row, A_WMAX]
+    lo = wmin * wmin
+    hi = wmax * wmax
+    act = A_M + 4 * n  # the active flags follow the n x 4 mixer matrix
+    T = gamma[0]
     # prioritized: roll/pitch > thrust > yaw.  u_y holds the unit-yaw column allocs[row, A_M + :, 3].
     inside = True
     Y = gamma[3]
