@@ -239,3 +239,33 @@ def test_flight_shares_hand_out_every_flight_once_far_apart(threads):
         flown = sorted(f for r in got for f in r)
         assert flown == list(range(n))
         assert shares.take(0) is None
+
+
+@pytest.mark.parametrize("name, overrides", [
+    ("paper", []),
+    ("octo-x-rotor-out", []),
+    ("paper-tuned-ins", []),
+    ("paper-tuned-noisy", ["wind.turbulence='light'"]),
+])
+def test_a_single_flight_starts_as_the_compiled_init_work_starts_it(name, overrides):
+    """``work.new_work`` starts a single flight in numpy (``WORK_START``) so that a first run
+    does not compile ``init_work``; the batch and the gym reset flights with the compiled
+    ``init_work``.  Both must leave every work array with the same bits, after any flight."""
+    from octopid.kernel.work import WORK_START, Work, alloc_work, init_work
+
+    b = octopid.load_scenario(name, ["timing.duration_s=0.5", *overrides]).compile().bundle
+    one = new_work(b)
+    run_steps(spec_of(b), b, one, log_buffers(0, len(one.w)),
+              np.zeros(0), b.n_steps + 1)  # a flight: every array holds something else
+    again = Work(*(a.copy() for a in one))
+    init_work(b, again)
+    fresh = alloc_work(b)
+    init_work(b, fresh)
+    started = new_work(b)
+    named = {field for field, _ in WORK_START}
+    for field in Work._fields:
+        got = getattr(started, field)
+        assert got.dtype == getattr(fresh, field).dtype
+        assert got.tobytes() == getattr(fresh, field).tobytes(), field
+        if field in named:  # the reset of a flown flight too
+            assert got.tobytes() == getattr(again, field).tobytes(), field

@@ -232,9 +232,16 @@ def alloc_work(b, flights: int | None = None) -> Work:
 
 def new_work(b) -> Work:
     """The work arrays of one flight, set to the bundle's initial condition (step 0):
-    :func:`alloc_work`, then :func:`init_work`."""
+    :func:`alloc_work`, then what :func:`init_work` does, in numpy (:data:`WORK_START`).
+
+    The compiled :func:`init_work` resets the flights of the batch and the gym's episodes
+    inside compiled code; a single flight starts here, so a first ``octopid run`` does not
+    compile it (1.3 s of ``octopid run paper``'s cold compile, ``benchmarks/profile_compile.py
+    paper``).  ``tests/test_batch.py`` checks that the two start every array alike."""
     wk = alloc_work(b)
-    init_work(b, wk)
+    for field, source in WORK_START:
+        dst = getattr(wk, field)
+        dst[...] = getattr(b, source) if isinstance(source, str) else source
     return wk
 
 
@@ -261,9 +268,21 @@ def _fill(dst, value):
         dst[k] = value
 
 
+#: how :func:`init_work` starts a flight's work arrays, in its order: (work field, the
+#: bundle field it copies, or the value it is filled with); :func:`new_work` reads it
+WORK_START: tuple[tuple[str, str | float], ...] = (
+    ("s", "x0"), ("w", "w0"), ("w_cmd", "w0"), ("w_phys", "w0"), ("w_drag", "w0"),
+    ("st", "st0"), ("cst", "ctrl_st0"), ("plant", "plant"), ("health", 1.0),
+    ("stuck", math.nan), ("applied", 0), ("wind", 0.0), ("ws", "wind_st0"),
+    ("ss", "sensors_st0"), ("ins", "ins_st0"), ("rng", "rng_seed"), ("iv", 0), ("fv", 0.0),
+)
+
+
 @njit(cache=True, error_model="numpy")
 def init_work(b, wk):
-    """Reset a flight's work arrays to the bundle's initial condition (step 0)."""
+    """Reset a flight's work arrays to the bundle's initial condition (step 0), as
+    :data:`WORK_START` says (a field it does not name keeps what it holds: the zeros of
+    :func:`alloc_work`, or the scratch of the last flight, as before)."""
     _copy(wk.s, b.x0)
     _copy(wk.w, b.w0)
     _copy(wk.w_cmd, b.w0)
