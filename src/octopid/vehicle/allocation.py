@@ -16,8 +16,9 @@ saturated on its own (eq. 22).  Two modes:
 A failed rotor has its column removed from C_A before the pseudo-inverse is recomputed; it
 is commanded to 0 rad/s and produces nothing.
 
-The compiled ``_allocate`` works on a packed float64 vector (``pack_allocator``) so that the
-closed-loop kernel and the Python API share one implementation.
+The compiled mixers (``clip_row``, ``prioritized_row``) work on a packed float64 vector
+(``pack_allocator``) so that the closed-loop kernel and the Python API share one
+implementation.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import numpy as np
 from numba import njit
 
 from ..flags import Sat
-from ..jit import step_jit_inline
+from ..jit import step_jit, step_jit_inline
 from ..validate import count, real, show, vector
 from .airframe import Airframe, effectiveness_rank
 
@@ -173,25 +174,17 @@ def _interval(c1, a, c2, b, d, allocs, row, act, lo, hi, n):
 
 
 @step_jit_inline
-def allocate_row(gamma, allocs, row, mode, w_out, u_rp, u_y, m0):
-    """Rotor speeds (rad/s) into ``w_out`` for ``gamma = [f_T, tau_phi, tau_theta, tau_psi]``.
+def clip_row(gamma, allocs, row, w_out):
+    """``allocation.mode = "clip"``: rotor speeds (rad/s) into ``w_out`` for
+    ``gamma = [f_T, tau_phi, tau_theta, tau_psi]``, eq. 20 then eq. 22 on every rotor
+    independently.
 
     ``allocs[row]`` is the packed allocator (``pack_allocator``; the rows of a fault
-    sequence are indexed, never sliced).  ``u_rp``, ``u_y``, ``m0`` are scratch arrays of
-    length n.  Returns the saturation
-    flags (``SAT_*`` bits; 0 when every rotor is strictly inside its limits).
-    ``mode`` 0 is :func:`clip_row`, 1 :func:`prioritized_row` (the flight kernel calls the two
-    directly, so a kernel compiles only the mixer its flights use: ``kernel.spec``).
+    sequence are indexed, never sliced).  Returns the saturation flags (``SAT_*`` bits; 0
+    when every rotor is strictly inside its limits).  The two mixers are two functions, so a
+    flight kernel compiles only the one its flights use (``kernel.spec``), and so does the
+    Python API (:func:`allocate`).
     """
-    if mode == 0:
-        return clip_row(gamma, allocs, row, w_out)
-    return prioritized_row(gamma, allocs, row, w_out, u_rp, u_y, m0)
-
-
-@step_jit_inline
-def clip_row(gamma, allocs, row, w_out):
-    """``allocation.mode = "clip"``: eq. 20 then eq. 22 on every rotor independently
-    (:func:`allocate_row`'s arguments and result)."""
     n = int(allocs[row, A_N])
     wmin = allocs[row, A_WMIN]
     wmax = allocs[row, A_WMAX]
@@ -219,8 +212,8 @@ def clip_row(gamma, allocs, row, w_out):
 
 @step_jit_inline
 def prioritized_row(gamma, allocs, row, w_out, u_rp, u_y, m0):
-    """``allocation.mode = "prioritized"``: roll/pitch > thrust > yaw (:func:`allocate_row`'s
-    arguments and result; ``u_rp``, ``u_y``, ``m0`` scratch of length n)."""
+    """``allocation.mode = "prioritized"``: roll/pitch > thrust > yaw (the arguments and
+    result of :func:`clip_row`; ``u_rp``, ``u_y``, ``m0`` scratch arrays of length n)."""
     n = int(allocs[row, A_N])
     wmin = allocs[row, A_WMIN]
     wmax = allocs[row, A_WMAX]
@@ -294,7 +287,7 @@ def prioritized_row(gamma, allocs, row, w_out, u_rp, u_y, m0):
 def direct_row(w_in, off, allocs, row, w_out):
     """``MODE_DIRECT``: ``w_out[k] = w_in[off + k]`` clipped to ``[w_min, w_max]`` (rad/s).
 
-    A rotor the mixer row knows to be failed is commanded 0 rad/s, as by ``allocate_row``.
+    A rotor the mixer row knows to be failed is commanded 0 rad/s, as by :func:`clip_row`.
     Returns ``SAT_ROTOR`` when a command is at (or clipped to) a limit, else 0.
     """
     n = int(allocs[row, A_N])
@@ -317,10 +310,25 @@ def direct_row(w_in, off, allocs, row, w_out):
     return flags
 
 
-@step_jit_inline
-def _allocate(gamma, alloc, mode, w_out, u_rp, u_y, m0):
-    """:func:`allocate_row` for one 1-D packed allocator ``alloc``."""
-    return allocate_row(gamma, alloc.reshape((1, alloc.shape[0])), 0, mode, w_out, u_rp, u_y, m0)
+@step_jit
+def _allocate_clip(gamma, alloc, w_out):
+    """:func:`clip_row` for one 1-D packed allocator ``alloc``."""
+    return clip_row(gamma, alloc.reshape((1, alloc.shape[0])), 0, w_out)
+
+
+@step_jit
+def _allocate_prioritized(gamma, alloc, w_out, u_rp, u_y, m0):
+    """:func:`prioritized_row` for one 1-D packed allocator ``alloc``."""
+    return prioritized_row(gamma, alloc.reshape((1, alloc.shape[0])), 0, w_out, u_rp, u_y, m0)
+
+
+def _allocate(gamma, alloc, mode, w_out):
+    """The mixer of ``mode`` (0 clip, 1 prioritized) for one 1-D packed allocator ``alloc``;
+    the mode is chosen here, in Python, so a process compiles only the mixer it uses."""
+    if mode == 0:
+        return _allocate_clip(gamma, alloc, w_out)
+    n = w_out.shape[0]
+    return _allocate_prioritized(gamma, alloc, w_out, np.empty(n), np.empty(n), np.empty(n))
 
 
 # --------------------------------------------------------------------------------------------
@@ -386,7 +394,7 @@ def allocate_detailed(airframe, thrust_N, torques_Nm, mode="clip", failed_rotors
     n = airframe.n_rotors
     gamma = np.array([T, tau[0], tau[1], tau[2]])
     w = np.empty(n)
-    flags = _allocate(gamma, alloc, code, w, np.empty(n), np.empty(n), np.empty(n))
+    flags = _allocate(gamma, alloc, code, w)
     achieved = airframe.effectiveness @ (w * w)
     return AllocationResult(w, flags != 0, int(flags), achieved)
 
