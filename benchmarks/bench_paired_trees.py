@@ -14,8 +14,8 @@ each process runs ``PYTHONPATH=TREE/src`` and compiles or loads its own numba ca
     python benchmarks/bench_paired_trees.py /tmp/before . [--cases paper-tuned,helix-classic]
         [--seconds 10] [--rounds 5] [--reps 4]
 
-Cases are preset names; ``helix-classic+world`` adds the wind, drag and noisy-state sensors
-of ``bench_closed_loop.WORLD``.
+Cases are preset names (clip mixer); ``helix-classic+world`` adds the wind, drag and
+noisy-state sensors of ``bench_closed_loop.WORLD``, ``+prioritized`` the prioritized mixer.
 """
 
 from __future__ import annotations
@@ -36,9 +36,10 @@ def _worker(cases: list[str], seconds: float, rounds: int) -> None:
 
     bundles = {}
     for case in cases:
-        preset, _, extra = case.partition("+")
-        over = [f"timing.duration_s={seconds}", "allocation.mode='clip'"]
-        b = octopid.load_scenario(preset, over + (WORLD if extra == "world" else [])).compile().bundle
+        preset, *extras = case.split("+")
+        mode = "prioritized" if "prioritized" in extras else "clip"
+        over = [f"timing.duration_s={seconds}", f"allocation.mode='{mode}'"]
+        b = octopid.load_scenario(preset, over + (WORLD if "world" in extras else [])).compile().bundle
         run_bundle(b._replace(n_steps=10))  # compile or load the cache before timing
         bundles[case] = b
     print("ready", flush=True)

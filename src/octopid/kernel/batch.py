@@ -198,9 +198,10 @@ def _fly_flights(spec, sb, works, logs, acc, status, start, stop):
 
 class FlightShares:
     """The flights ``0 .. n - 1`` dealt to ``threads`` threads (:func:`_fly_threads`): thread
-    ``k`` owns ``[k n / threads, (k + 1) n / threads)`` and takes blocks from its front
-    (up to a quarter of what is left, at most 16); once its share is done it takes the last
-    flight of the share with the most left.  Every flight is handed out exactly once."""
+    ``k`` owns ``[k n / threads, (k + 1) n / threads)`` and takes blocks from its front (an
+    eighth of what is left there, at least one flight: large blocks first, single flights at
+    the end); once its share is done it takes the last flight of the share with the most
+    left.  Every flight is handed out exactly once."""
 
     def __init__(self, n: int, threads: int):
         self._shares = [[k * n // threads, (k + 1) * n // threads] for k in range(threads)]
@@ -213,7 +214,7 @@ class FlightShares:
             left = own[1] - own[0]
             if left > 0:
                 start = own[0]
-                own[0] += max(1, min(16, left // 4))
+                own[0] += max(1, left // 8)
                 return start, own[0]
             other = max(self._shares, key=lambda sh: sh[1] - sh[0])
             if other[0] < other[1]:
@@ -243,9 +244,8 @@ def _fly_threads(spec, sb, works, logs, acc, status, threads: int) -> None:
     contiguous share of its own (thread ``k`` at flight ``k n / threads``) and takes its next
     flights from the front of its share; a thread whose share is done takes the last flight
     of the share with the most left, the flight farthest from the one its owner is flying.
-    From its own share a thread takes a block of up to a quarter of what is left there (at
-    most 16 flights): a call from Python costs about 40 us (typing the tuples), once per
-    block (:class:`FlightShares`).
+    From its own share a thread takes a block of an eighth of what is left there: a call
+    from Python costs about 40 us (typing the tuples), once per block (:class:`FlightShares`).
     """
     n = int(status.shape[0])
     if threads <= 1 or n <= 1:
