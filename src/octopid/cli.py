@@ -32,7 +32,13 @@ from pathlib import Path
 from types import ModuleType
 
 from . import __version__
-from .commands.process import Interrupted, check_stopping, console, install_signal_handlers
+from .commands.process import (
+    Interrupted,
+    check_stopping,
+    console,
+    freeze_heap,
+    install_signal_handlers,
+)
 from .commands.process import stopping as _stopping  # noqa: F401 - the same list, for tests
 from .memory import ENV, parse_size
 from .metrics.catalogue import MAX_3D, RMS_3D, RMS_3D_AFTER_10S
@@ -336,8 +342,11 @@ def _console():
 
 
 def _command(name: str) -> ModuleType:
-    """The module of command ``name``'s body, imported now (see the module docstring)."""
-    return importlib.import_module(COMMAND_MODULES[name])
+    """The module of command ``name``'s body, imported now (see the module docstring); what
+    the imports made then lives out of the garbage collector's sight (:func:`freeze_heap`)."""
+    module = importlib.import_module(COMMAND_MODULES[name])
+    freeze_heap()
+    return module
 
 
 def _key_figures(metrics: dict, controller: str = "cascade") -> list[str]:

@@ -27,7 +27,7 @@ from collections.abc import Callable, Sequence
 from pathlib import Path
 
 from ..output.figures import figure_names, plot_all
-from .process import in_child
+from .process import freeze_heap, in_child
 
 __all__ = ["figure_shares", "start_figures", "start_drawers", "Drawers", "MAX_DRAWERS"]
 
@@ -89,6 +89,7 @@ class Drawers:
             reader.start()
             _import_matplotlib()
             reader.join()
+            freeze_heap()  # the parent's heap and matplotlib: the figures' collections spare them
             job = got[0] if got else b""
             if not job:  # the parent gave up before the flight was in
                 return []
@@ -139,6 +140,8 @@ def start_drawers() -> Drawers | None:
     fork is unavailable (then :func:`start_figures` draws in this process)."""
     if not hasattr(os, "fork"):
         return None
+    freeze_heap()  # in this process and the children, whose collections then spare the
+    # pages they share with it
     return Drawers(_drawers())
 
 

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import contextlib
 import ctypes
+import gc
 import os
 import pickle
 import signal
@@ -24,7 +25,20 @@ from .._numba_cache import interrupt_pending
 
 __all__ = ["Interrupted", "stopping", "CLEANUP_GRACE_S", "on_signal", "unraisable",
            "check_stopping", "install_signal_handlers", "die_with_parent", "in_child",
-           "console"]
+           "console", "freeze_heap"]
+
+
+def freeze_heap() -> None:
+    """Move every object alive now out of the cyclic garbage collector's sight
+    (``gc.freeze``), once a command has imported what it needs and before it works.
+
+    The imports (numba, numpy, matplotlib, rich) leave some 270 000 objects that live as long
+    as the process; each full collection scanned them all, and in a forked child it also wrote
+    to every page it shares with its parent (the collector's bookkeeping), copying them.
+    Measured: a warm ``octopid run paper`` 2.38 -> 1.77 s (medians of 10 runs, paired with
+    the command before, load about 1), 12 figures drawn 1.2-1.4 -> 1.07 s in one process.
+    Objects created later are collected as before."""
+    gc.freeze()
 
 
 def console():

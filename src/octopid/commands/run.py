@@ -38,7 +38,7 @@ from ..scenario.fly import simulate
 from ..study.folders import csv_every_default
 from .compiling import announcing_compiles
 from .drawing import start_drawers, start_figures
-from .process import check_stopping, console
+from .process import check_stopping, console, freeze_heap
 
 __all__ = ["run", "Flown", "report", "summary_table", "default_run_folder",
            "load", "resolved_toml", "stopped_at", "event_lines", "preflight"]
@@ -159,6 +159,7 @@ def run(args) -> Flown:
         # the figures are drawn in forked processes (drawing.start_drawers: one per CPU, at
         # most two), started now so that they import matplotlib while this one flies, and
         # handed the flight once it is in; meanwhile this one writes the data
+        freeze_heap()
         drawers = None if args.no_plots else start_drawers()
         plotting = None
         try:

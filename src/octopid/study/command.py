@@ -13,6 +13,7 @@ Imports the study modules below it (:mod:`.options`, :mod:`.engine`, :mod:`.mont
 from __future__ import annotations
 
 import atexit
+import gc
 import os
 import signal
 import sys
@@ -75,6 +76,9 @@ def _fly(plan: Plan, out: Path, opts: StudyOptions, what: str, console, write,
     """Fly the plan under a progress bar and write its outputs (:func:`.session.fly_into`);
     on Ctrl-C or SIGTERM say what is on disk, then re-raise."""
     _describe_plan(plan, console, _where(opts, plan))
+    # the imports' objects live as long as the process: out of the collector's sight
+    # (commands.process.freeze_heap, which this layer does not import)
+    gc.freeze()
     bar, update = _progress_bar(console, what)
     try:
         with bar:
