@@ -173,6 +173,17 @@ def _interval(c1, a, c2, b, d, allocs, row, act, lo, hi, n):
     return v_lo, v_hi
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _row_limits(allocs, row):
+    """``(n, lo, hi, act)`` of the packed allocator ``allocs[row]``: the rotor count, the
+    squared speed limits ``w_min^2``, ``w_max^2`` and the offset of the active flags, which
+    follow the n x 4 mixer matrix."""
+    n = int(allocs[row, A_N])
+    wmin = allocs[row, A_WMIN]
+    wmax = allocs[row, A_WMAX]
+    return n, wmin * wmin, wmax * wmax, A_M + 4 * n
+
+
 @step_jit_inline
 def clip_row(gamma, allocs, row, w_out):
     """``allocation.mode = "clip"``: rotor speeds (rad/s) into ``w_out`` for
@@ -185,12 +196,7 @@ def clip_row(gamma, allocs, row, w_out):
     flight kernel compiles only the one its flights use (``kernel.spec``), and so does the
     Python API (:func:`allocate`).
     """
-    n = int(allocs[row, A_N])
-    wmin = allocs[row, A_WMIN]
-    wmax = allocs[row, A_WMAX]
-    lo = wmin * wmin
-    hi = wmax * wmax
-    act = A_M + 4 * n  # the active flags follow the n x 4 mixer matrix
+    n, lo, hi, act = _row_limits(allocs, row)
     T = gamma[0]
     flags = 0
     for k in range(n):
@@ -214,12 +220,7 @@ def clip_row(gamma, allocs, row, w_out):
 def prioritized_row(gamma, allocs, row, w_out, u_rp, u_y, m0):
     """``allocation.mode = "prioritized"``: roll/pitch > thrust > yaw (the arguments and
     result of :func:`clip_row`; ``u_rp``, ``u_y``, ``m0`` scratch arrays of length n)."""
-    n = int(allocs[row, A_N])
-    wmin = allocs[row, A_WMIN]
-    wmax = allocs[row, A_WMAX]
-    lo = wmin * wmin
-    hi = wmax * wmax
-    act = A_M + 4 * n  # the active flags follow the n x 4 mixer matrix
+    n, lo, hi, act = _row_limits(allocs, row)
     T = gamma[0]
     # prioritized: roll/pitch > thrust > yaw.  u_y holds the unit-yaw column allocs[row, A_M + :, 3].
     inside = True
