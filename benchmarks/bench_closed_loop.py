@@ -3,10 +3,10 @@ first compile and a warm CLI run.
 
 The rate of ``../shared/bench/reference_loop.py`` (six classic PIDs, mixer, RK4, no logging)
 is measured in the same process, interleaved with octopid's, and the ratio printed: the
-absolute figures move with the machine's load, the ratio much less.  Targets: >= 0.6 of the
-reference with every world feature off, >= 0.4 with wind, drag and sensors on, >= 0.25 with
-the sensor suite and the EKF (``paper-tuned-ins``, issue 17).  Prints one
-line per figure.  Not a test.
+absolute figures move with the machine's load, the ratio much less.  Targets (issue 22): >= 0.8
+of the reference with every world feature off (helix-classic, paper-tuned), >= 0.55 with
+wind, drag and noisy-state sensors, >= 0.25 with the sensor suite and the EKF
+(``paper-tuned-ins``, issue 17).  Prints one line per figure.  Not a test.
 
     python benchmarks/bench_closed_loop.py [--seconds 60] [--repeat 15]
 """
