@@ -35,9 +35,10 @@ def freeze_heap() -> None:
     The imports (numba, numpy, matplotlib, rich) leave some 270 000 objects that live as long
     as the process; each full collection scanned them all, and in a forked child it also wrote
     to every page it shares with its parent (the collector's bookkeeping), copying them.
-    Measured: a warm ``octopid run paper`` 2.38 -> 1.77 s (medians of 10 runs, paired with
-    the command before, load about 1), 12 figures drawn 1.2-1.4 -> 1.07 s in one process.
-    Objects created later are collected as before."""
+    Measured (medians of 8 whole-process runs, in turn with the commit before, load 1-1.8):
+    a warm ``octopid run paper`` 2.61 -> 1.81 s, ``--no-plots`` 1.45 -> 0.91 s, a cold one
+    (empty numba cache) 13.1 -> 10.6 s; paper's 12 figures drawn in one process
+    1.2-1.4 -> 1.07 s.  Objects created later are collected as before."""
     gc.freeze()
 
 
