@@ -50,6 +50,20 @@ CASES = [
                "initial.position_m": [0.0, 0.0, 20.0], "trajectory.position_m": [0.0, 0.0, 20.0]},
      "classic PID hovering at 20 m, single-frequency GNSS, position aligned on the fix of t = 0"),
     ("paper-tuned-ins", {}, "Expert PID, single-frequency GNSS, the preset's 50/100 ms motors"),
+    # the barometer's drift as a filter state (estimator.baro_error_model = "state"):
+    # cases 3, 0, 4 and 8 with it
+    ("paper-tuned-ins", {**INSTANT, "estimator.baro_error_model": "state"},
+     "Expert PID, single-frequency GNSS, baro drift state, instant motors"),
+    ("paper-tuned-rtk", {**INSTANT, "estimator.baro_error_model": "state"},
+     "Expert PID, RTK, baro drift state, instant motors"),
+    ("helix-classic-ins", {**M9N, "estimator.baro_error_model": "state"},
+     "classic PID, single-frequency GNSS, baro drift state, derivative = measurement"),
+    ("hover", {"sensors.kind": "suite", "sensors.imu": {"profile": "bmi088"}, **M9N,
+               "sensors.baro": {"profile": "ms5611"}, "sensors.mag": {"profile": "ist8310"},
+               "estimator.kind": "ekf", "estimator.align_position": "gnss",
+               "estimator.baro_error_model": "state",
+               "initial.position_m": [0.0, 0.0, 20.0], "trajectory.position_m": [0.0, 0.0, 20.0]},
+     "classic PID hovering at 20 m, single-frequency GNSS, fix of t = 0, baro drift state"),
 ]
 
 

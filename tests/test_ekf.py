@@ -86,7 +86,7 @@ def _truth_imu(duration):
 
 
 def synthesise(seed, duration, *, gnss_latency=0.0, outage=None, bias_rw=True, gnss_sd=GNSS_SD,
-               model=MODEL, gnss_gm=None):
+               model=MODEL, gnss_gm=None, baro_gm=None):
     """IMU deltas at 1 kHz, GNSS at 10 Hz (with latency), baro at 25 Hz, mag at 50 Hz, the true
     biases at every IMU sample and the initial estimate drawn from N(truth, P0)."""
     rng = np.random.default_rng(seed)
@@ -139,7 +139,18 @@ def synthesise(seed, duration, *, gnss_latency=0.0, outage=None, bias_rw=True, g
     r0 = Rotation.from_rotvec(e_att) * rot0
     init = dict(pos=p0 + rng.normal(0.0, sd0["init_pos_sd"], 3),
                 vel=v0 + rng.normal(0.0, sd0["init_vel_sd"], 3), rot=r0)
-    return dict(t=t, imu=imu, gnss=gn, baro=baro, mag=mag, bg=bg, ba=ba, init=init, gm_err=gm_err)
+    baro_drift = np.zeros(tb.size)
+    if baro_gm is not None:  # a Gauss-Markov baro drift, exact at the 25 Hz period, drawn last
+        sd_h, tau_h = baro_gm  # (so that the other draws of a seed stay as they were)
+        a_h = math.exp(-0.04 / tau_h)
+        d = rng.normal(0.0, sd_h)  # stationary at t = 0
+        w = rng.normal(0.0, sd_h * math.sqrt(1.0 - a_h * a_h), tb.size)
+        for j in range(tb.size):
+            d = a_h * d + w[j]
+            baro_drift[j] = d
+        baro[:, 1] += baro_drift
+    return dict(t=t, imu=imu, gnss=gn, baro=baro, mag=mag, bg=bg, ba=ba, init=init, gm_err=gm_err,
+                baro_drift=baro_drift)
 
 
 def start(ep, init):
@@ -254,18 +265,26 @@ class Reference:
         self.q = Rotation.from_quat([a, b, c, w])
         self.bg, self.ba = x[10:13].copy(), x[13:16].copy()
         self.bn = x[16:19].copy()
+        self.bh = float(x[19])
         self.P = P.copy()
         self.on = ep[L.EP_GB_ON] != 0.0
+        self.on_h = ep[L.EP_HB_ON] != 0.0
 
     def vec(self):
         x, y, z, w = self.q.as_quat()
-        return np.concatenate([self.p, self.v, [w, x, y, z], self.bg, self.ba, self.bn])
+        return np.concatenate([self.p, self.v, [w, x, y, z], self.bg, self.ba, self.bn, [self.bh]])
 
     def decay(self, dt):
         if not self.on:
             return np.ones(3)
         tau = self.ep[L.EP_GB_TAU : L.EP_GB_TAU + 3]
         return np.where(tau > 0, np.exp(-dt / np.where(tau > 0, tau, 1.0)), 0.0)
+
+    def decay_h(self, dt):
+        if not self.on_h:
+            return 1.0
+        tau = self.ep[L.EP_HB_TAU]
+        return math.exp(-dt / tau) if tau > 0 else 0.0
 
     def predict(self, dth, dv, dt):
         ep = self.ep
@@ -278,8 +297,11 @@ class Reference:
         self.q = self.q * Rotation.from_rotvec(a)
         an = self.decay(dt)
         self.bn = an * self.bn
-        F = np.eye(18)
+        ah = self.decay_h(dt)
+        self.bh = ah * self.bh
+        F = np.eye(19)
         F[15:18, 15:18] = np.diag(an)
+        F[18, 18] = ah
         F[0:3, 3:6] = np.eye(3) * dt
         F[3:6, 6:9] = -R @ _skew(b)
         F[3:6, 12:15] = -R * dt
@@ -290,11 +312,12 @@ class Reference:
                                     np.full(3, ep[L.EP_GYRO_RW] ** 2 * dt),
                                     np.full(3, ep[L.EP_ACCEL_RW] ** 2 * dt),
                                     (ep[L.EP_GB_SD : L.EP_GB_SD + 3] ** 2 * (1.0 - an**2)
-                                     if self.on else np.zeros(3))]))
+                                     if self.on else np.zeros(3)),
+                                    [ep[L.EP_HB_SD] ** 2 * (1.0 - ah**2) if self.on_h else 0.0]]))
         self.P = F @ self.P @ F.T + Q
 
     def row(self, kind, i):
-        H = np.zeros(18)
+        H = np.zeros(19)
         if kind == 0:
             H[i] = 1.0
             if self.on:
@@ -306,6 +329,9 @@ class Reference:
             return H, self.v[i]
         if kind == 2:
             H[2] = 1.0
+            if self.on_h:
+                H[18] = 1.0
+                return H, self.p[2] + self.bh
             return H, self.p[2]
         m = self.q.inv().apply(self.ep[L.EP_MAG_FIELD : L.EP_MAG_FIELD + 3])
         H[6:9] = _skew(m)[i]
@@ -323,7 +349,7 @@ class Reference:
             S = H @ self.P @ H + r[i]
             K = self.P @ H / S
             dx = K * (z[i] - pred)
-            A = np.eye(18) - np.outer(K, H)
+            A = np.eye(19) - np.outer(K, H)
             self.P = A @ self.P @ A.T + r[i] * np.outer(K, K)  # Joseph form
             self.p = self.p + dx[0:3]
             self.v = self.v + dx[3:6]
@@ -331,7 +357,8 @@ class Reference:
             self.bg = self.bg + dx[9:12]
             self.ba = self.ba + dx[12:15]
             self.bn = self.bn + dx[15:18]
-            Gm = np.eye(18)
+            self.bh = self.bh + dx[18]
+            Gm = np.eye(19)
             Gm[6:9, 6:9] = np.eye(3) - _skew(0.5 * dx[6:9])
             self.P = Gm @ self.P @ Gm.T
         return True
@@ -363,13 +390,19 @@ def _same_quat(x):
 AUGMENTED = dict(gnss_pos_error_sd=(0.3, 0.3, 0.5), gnss_pos_error_tau_s=(5.0, 5.0, 20.0))
 
 
-@pytest.mark.parametrize("augmented", [False, True], ids=["ins", "gnss_error_states"])
+#: and the barometer drift as a Gauss-Markov state (a short tau, so the decay is exercised)
+BARO_AUGMENTED = dict(baro_drift_sd=0.4, baro_drift_tau_s=30.0, baro_drift_init_sd=0.6)
+
+
+@pytest.mark.parametrize("augmented", [False, True, "baro"],
+                         ids=["ins", "gnss_error_states", "baro_drift_state"])
 def test_matches_independent_numpy_reference(augmented):
     """The compiled filter against Reference on 8 s of logged sensors with 150 ms GNSS
     latency, one gross GNSS outlier (refused by both) and every update type: the delayed
     state and covariance after every filter step, and the output predictor at the end, agree
     to 1e-9 (relative; what is left is rounding of different operation orders)."""
-    ep = pack_ekf(**MODEL, **(AUGMENTED if augmented else {}))
+    ep = pack_ekf(**MODEL, **(AUGMENTED if augmented else {}),
+                  **(BARO_AUGMENTED if augmented == "baro" else {}))
     data = synthesise(11, 8.0, gnss_latency=0.15)
     data["gnss"][40, 2] += 30.0  # gross outlier
     res = run(ep, data)
@@ -526,7 +559,7 @@ def test_gnss_error_states_are_consistent_with_gauss_markov_fixes():
         ok = np.abs(gt[k, 0] - res["T"][idx]) < 1e-6
         eb = data["gm_err"][k] - res["x"][idx][:, 16:19]
         E = np.column_stack([e, eb])[ok]
-        P = res["P"][idx][ok]
+        P = res["P"][idx][ok][:, :18, :18]  # the baro drift state (off) apart
         nees18.append(np.einsum("ni,ni->n", E, np.linalg.solve(P, E[..., None])[..., 0]))
         nees15.append(nees(res, data, idx))
         nis_state.append(res["nis"][0].mean())
@@ -762,6 +795,51 @@ def test_push_late_queued_and_buffer_overflow():
     assert ekf_counters(st)["baro"]["fused"] == 3
 
 
+
+@pytest.mark.slow
+def test_baro_drift_state_is_consistent_with_a_gauss_markov_drift():
+    """A barometer that drifts as a Gauss-Markov process (sigma 0.5 m, tau 60 s) on top of its
+    0.3 m white noise, 20 runs of 40 s: with the drift carried as a state
+    (``baro_drift_sd`` / ``_tau_s``) and each reading fused with its white variance, the
+    ensemble NEES of the 16 states (15 INS + drift) at each second is inside the 95 % band at
+    >= 80 % of the seconds with its mean within 15 % of 16, and the baro's mean NIS within
+    10 % of 1; fused as white noise with the equivalent variance (the ``"white"`` model of
+    ``[estimator]``) the baro's mean NIS is below 0.1 (the baro all but ignored)."""
+    sd_h, tau_h = 0.5, 60.0
+    n_runs, dur = 20, 40.0
+    nees16, nis_state, nis_white = [], [], []
+    gates = dict(gate_gnss_pos=50.0, gate_gnss_vel=50.0, gate_baro=50.0, gate_mag=50.0)
+    for seed in range(n_runs):
+        data = synthesise(1500 + seed, dur, gnss_latency=0.15, baro_gm=(sd_h, tau_h))
+        ep = pack_ekf(**MODEL, baro_drift_sd=sd_h, baro_drift_tau_s=tau_h, **gates)
+        res = run(ep, data)
+        frac = res["T"] % 1.0
+        idx = np.flatnonzero((np.minimum(frac, 1.0 - frac) < 1e-6) & (res["T"] >= 1.0 - 1e-6))
+        tb = data["baro"][:, 0]
+        k = np.clip(np.searchsorted(tb, res["T"][idx] - 1e-6), 0, tb.size - 1)
+        ok = np.abs(tb[k] - res["T"][idx]) < 1e-6
+        eh = data["baro_drift"][k] - res["x"][idx][:, L.X_HB]
+        E = np.column_stack([errors(res, data)[idx], eh])[ok]
+        keep = [*range(15), L.E_HB]
+        P = res["P"][idx][ok][:, keep][:, :, keep]
+        nees16.append(np.einsum("ni,ni->n", E, np.linalg.solve(P, E[..., None])[..., 0]))
+        nis_state.append(res["nis"][L.T_BARO].mean())
+        f_white = max(1.0, 2.0 * tau_h / 0.04)
+        epw = pack_ekf(**{**MODEL, "baro_sd": math.sqrt(MODEL["baro_sd"] ** 2 + sd_h**2 * f_white)},
+                       **gates)
+        nis_white.append(run(epw, data)["nis"][L.T_BARO].mean())
+    n = min(len(a) for a in nees16)
+    A = np.mean([a[:n] for a in nees16], axis=0)
+    lo, hi = band(16, n_runs)
+    inside = np.mean((A >= lo) & (A <= hi))
+    print(f"baro drift state: NEES(16) mean {A.mean():.2f}, band [{lo:.2f}, {hi:.2f}], inside "
+          f"{inside:.1%} of {n} s; NIS baro {np.mean(nis_state):.3f} (dof 1); as white noise "
+          f"{np.mean(nis_white):.2e}")
+    assert inside >= 0.80
+    assert abs(A.mean() / 16.0 - 1.0) < 0.15
+    assert abs(np.mean(nis_state) - 1.0) < 0.10
+    assert np.mean(nis_white) < 0.1
+
 @pytest.mark.parametrize("kw,match", [
     (dict(gyro_noise_density=-1e-4), "gyro_noise_density: got -0.0001"),
     (dict(accel_noise_density=float("nan")), "accel_noise_density: got nan"),
@@ -778,6 +856,10 @@ def test_push_late_queued_and_buffer_overflow():
     (dict(meas_buffer=0), "meas_buffer"),
     (dict(use_validity_time=1), "use_validity_time"),
     (dict(gravity=True), "gravity: got the boolean"),
+    (dict(baro_drift_sd=-0.5), "baro_drift_sd: got -0.5"),
+    (dict(baro_drift_sd=0.5, baro_drift_tau_s=float("nan")), "baro_drift_tau_s: got nan"),
+    (dict(baro_drift_sd=0.5, baro_drift_init_sd=0.0), "baro_drift_init_sd: got 0"),
+    (dict(baro_drift_init_sd=0.5), "baro_drift_init_sd: got 0.5 without baro_drift_sd"),
 ])
 def test_pack_ekf_validation(kw, match):
     with pytest.raises(ValueError, match=match):

@@ -63,11 +63,41 @@ def test_ekf_without_a_suite_is_an_error_before_flying():
     ({"sensors.gnss.latency_s": 5.0}, "sensors.gnss.latency_s: got 5.0; expected less than the flight"),
     ({"sensors.gnss.outages": [[2.0, 1.0]]}, r"sensors.gnss.outages\[0\]: got \[2.0, 1.0\]; expected an end"),
     ({"sensors.profile": "rtk"}, "sensors.profile: got 'rtk' with sensors.kind = 'suite'"),
+    ({"estimator.baro_error_model": "drift"}, "estimator.baro_error_model"),
 ])
 def test_bad_suite_input_is_one_clear_error(override, message):
     with pytest.raises(ScenarioError, match=message):
         octopid.load_scenario("paper-tuned", {**copy.deepcopy(SUITE), "timing.duration_s": 5.0,
                                               **override})
+
+
+def test_a_baro_drift_state_without_a_barometer_is_an_error_before_flying():
+    no_baro = {k: v for k, v in copy.deepcopy(SUITE).items() if k != "sensors.baro"}
+    with pytest.raises(ScenarioError, match="estimator.baro_error_model: got 'state' without a "
+                                            "barometer; expected a .sensors.baro. section"):
+        octopid.load_scenario("paper-tuned", {**no_baro, "estimator.baro_error_model": "state"})
+
+
+def test_the_baro_drift_state_is_fused_and_consistent_in_flight():
+    """``[estimator] baro_error_model = "state"`` on the RTK suite (ms5611: white 0.10 m, drift
+    sigma 0.5 m, tau 300 s), 20 s: the baro's mean NIS is near its dimension 1 (measured 1.09; about 4e-6 when
+    the drift is fused as white noise, the default), its rows read the drift state, and the
+    same flight with the default model is the preset's flight (the option off changes
+    nothing)."""
+    over = {**copy.deepcopy(SUITE), "timing.duration_s": 20.0}
+    r = octopid.simulate(octopid.load_scenario("paper-tuned", {**over,
+                                                               "estimator.baro_error_model": "state"}))
+    w = octopid.simulate(octopid.load_scenario("paper-tuned", over))
+    assert r.status == w.status == "ok"
+    upd, upd_w = r.meta["estimation"]["updates"]["baro"], w.meta["estimation"]["updates"]["baro"]
+    print(f"baro NIS: drift state {upd['nis_mean']:.3f}, as white noise {upd_w['nis_mean']:.2e}")
+    assert upd["fused"] >= 50 * 20 - 5 and upd["rejected"] <= 0.01 * upd["fused"]
+    assert 0.8 <= upd["nis_mean"] <= 1.3
+    assert upd_w["nis_mean"] < 1e-3
+    assert r.meta["estimator"]["baro_error_model"] == "state"
+    d = octopid.simulate(octopid.load_scenario("paper-tuned", {
+        **over, "estimator.baro_error_model": "white"}))
+    assert np.array_equal(d.estimate, w.estimate) and np.array_equal(d.state, w.state)
 
 
 def test_suite_keys_need_kind_suite():

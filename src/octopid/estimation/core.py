@@ -54,6 +54,7 @@ from .layout import (
     E_BA,
     E_BG,
     E_GB,
+    E_HB,
     E_P,
     E_TH,
     E_V,
@@ -64,10 +65,14 @@ from .layout import (
     EP_GB_TAU,
     EP_GYRO_ND,
     EP_GYRO_RW,
+    EP_HB_ON,
+    EP_HB_SD,
+    EP_HB_TAU,
     NE,
     X_BA,
     X_BG,
     X_GB,
+    X_HB,
     X_P,
     X_Q,
     X_V,
@@ -171,10 +176,11 @@ def nominal_step(x, dth0, dth1, dth2, dv0, dv1, dv2, dt, g, R):
 
 
 @step_jit
-def _f_left(M, out, dt, A, B, C, n0, n1, n2):
-    """``out = F_x M`` for 15x15 ``M`` with the blocks ``A = -R [b]x`` (dv, dtheta),
+def _f_left(M, out, dt, A, B, C, n0, n1, n2, nh):
+    """``out = F_x M`` for NE x NE ``M`` with the blocks ``A = -R [b]x`` (dv, dtheta),
     ``B = -R dt`` (dv, db_a), ``C = R(a)^T`` (dtheta, dtheta); ``dt`` on (dp, dv) and ``-dt``
-    on (dtheta, db_g); ``n0 .. n2`` on the GNSS error block; identity elsewhere.
+    on (dtheta, db_g); ``n0 .. n2`` on the GNSS error block, ``nh`` on the baro drift;
+    identity elsewhere.
 
     Each row of ``out`` is a combination of whole rows of ``M``, so the loops run along the
     rows (contiguous) and LLVM vectorises them: 150 ns a call instead of 287 ns column by
@@ -199,6 +205,7 @@ def _f_left(M, out, dt, A, B, C, n0, n1, n2):
         out[E_GB, j] = n0 * M[E_GB, j]
         out[E_GB + 1, j] = n1 * M[E_GB + 1, j]
         out[E_GB + 2, j] = n2 * M[E_GB + 2, j]
+        out[E_HB, j] = nh * M[E_HB, j]
 
 
 @step_jit
@@ -224,11 +231,12 @@ def covariance_step(P, out, W, ABC, params, R, a0, a1, a2, b0, b1, b2, dt):
             C[i, k] = C[k, i]
             C[k, i] = c
     n0, n1, n2 = gnss_error_decay(params, dt)
-    _f_left(P, out, dt, A, B, C, n0, n1, n2)  # out = F P
+    nh = baro_drift_decay(params, dt)
+    _f_left(P, out, dt, A, B, C, n0, n1, n2, nh)  # out = F P
     for i in range(NE):  # W = (F P)^T
         for j in range(NE):
             W[i, j] = out[j, i]
-    _f_left(W, out, dt, A, B, C, n0, n1, n2)  # out = F (F P)^T = F P F^T (P symmetric)
+    _f_left(W, out, dt, A, B, C, n0, n1, n2, nh)  # out = F (F P)^T = F P F^T (P symmetric)
     qv = params[EP_ACCEL_ND] ** 2 * dt
     qt = params[EP_GYRO_ND] ** 2 * dt
     qbg = params[EP_GYRO_RW] ** 2 * dt
@@ -242,6 +250,8 @@ def covariance_step(P, out, W, ABC, params, R, a0, a1, a2, b0, b1, b2, dt):
         out[E_GB, E_GB] += params[EP_GB_SD] ** 2 * (1.0 - n0 * n0)
         out[E_GB + 1, E_GB + 1] += params[EP_GB_SD + 1] ** 2 * (1.0 - n1 * n1)
         out[E_GB + 2, E_GB + 2] += params[EP_GB_SD + 2] ** 2 * (1.0 - n2 * n2)
+    if params[EP_HB_ON] != 0.0:
+        out[E_HB, E_HB] += params[EP_HB_SD] ** 2 * (1.0 - nh * nh)
     symmetrise(out)
 
 
@@ -254,6 +264,16 @@ def gnss_error_decay(params, dt):
     t0, t1, t2 = params[EP_GB_TAU], params[EP_GB_TAU + 1], params[EP_GB_TAU + 2]
     return (math.exp(-dt / t0) if t0 > 0.0 else 0.0, math.exp(-dt / t1) if t1 > 0.0 else 0.0,
             math.exp(-dt / t2) if t2 > 0.0 else 0.0)
+
+
+@step_jit_inline
+def baro_drift_decay(params, dt):
+    """``a_h = exp(-dt / tau)`` of the barometer drift state (0 for tau = 0: white; 1 with the
+    augmentation off)."""
+    if params[EP_HB_ON] == 0.0:
+        return 1.0
+    tau = params[EP_HB_TAU]
+    return math.exp(-dt / tau) if tau > 0.0 else 0.0
 
 
 @step_jit_inline
@@ -398,6 +418,7 @@ def inject_and_reset(x, P, dx):
         x[X_BG + i] += dx[E_BG + i]
         x[X_BA + i] += dx[E_BA + i]
         x[X_GB + i] += dx[E_GB + i]
+    x[X_HB] += dx[E_HB]
     t0, t1, t2 = dx[E_TH], dx[E_TH + 1], dx[E_TH + 2]
     e0, e1, e2, e3 = quat_exp(t0, t1, t2)
     q0, q1, q2, q3 = quat_mul(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3], e0, e1, e2, e3)

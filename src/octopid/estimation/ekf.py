@@ -1,4 +1,5 @@
-r"""Error-state EKF for position, velocity, attitude and IMU biases (15 error states).
+r"""Error-state EKF for position, velocity, attitude and IMU biases (15 error states), with
+optional Gauss-Markov states for the GNSS position error (3) and the barometer drift (1).
 
 The filter of issue 17, after J. Solà, "Quaternion kinematics for the error-state Kalman
 filter" (arXiv:1711.02508, 2017; equations in :mod:`.core` and :mod:`.fusion`) with the
@@ -51,6 +52,7 @@ from numba import njit
 
 from ..jit import step_jit, step_jit_inline
 from .core import (
+    baro_drift_decay,
     covariance_step,
     euler_to_quat,
     finite_positive_diagonal,
@@ -68,6 +70,7 @@ from .layout import (
     E_BA,
     E_BG,
     E_GB,
+    E_HB,
     E_P,
     E_TH,
     E_V,
@@ -76,6 +79,8 @@ from .layout import (
     EP_G,
     EP_GB_ON,
     EP_GB_SD,
+    EP_HB_INIT_SD,
+    EP_HB_ON,
     EP_INIT_SD,
     EP_MAG_FIELD,
     EP_N_DELAY,
@@ -119,6 +124,7 @@ from .layout import (
     X_BA,
     X_BG,
     X_GB,
+    X_HB,
     X_P,
     X_Q,
     X_V,
@@ -192,6 +198,9 @@ def ekf_align_yaw(state, params, accel_mean, yaw0, pos0, vel0, t0):
         # the GNSS error state starts stationary, N(0, sigma^2); off, a decoupled unit block
         gsd = params[EP_GB_SD + i]
         P[E_GB + i, E_GB + i] = gsd * gsd if params[EP_GB_ON] != 0.0 else 1.0
+    # the barometer drift state likewise (its sd at alignment), else a decoupled unit entry
+    P[E_HB, E_HB] = params[EP_HB_INIT_SD] ** 2 if params[EP_HB_ON] != 0.0 else 1.0
+    for i in range(3):
         P[E_P + i, E_P + i] = sd[INIT_POS] ** 2
         P[E_V + i, E_V + i] = sd[INIT_VEL] ** 2
         P[E_BG + i, E_BG + i] = sd[INIT_BG] ** 2
@@ -320,6 +329,8 @@ def _predict_delayed(state, params, s):
         x[X_GB] *= n0
         x[X_GB + 1] *= n1
         x[X_GB + 2] *= n2
+    if params[EP_HB_ON] != 0.0:  # and that of the barometer drift
+        x[X_HB] *= baro_drift_decay(params, dt)
     ok = True
     for k in range(NX):
         ok = ok and math.isfinite(x[k])

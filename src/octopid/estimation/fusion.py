@@ -20,7 +20,9 @@ Measurement models (rows of ``H`` on the error state, Solà eqs. (278)-(280)):
   state on (``EP_GB_ON``) ``z = p + b_n + n``, ``H = [I 0 0 0 0 I]``, and ``n`` is only the
   white part of the error;
 * GNSS velocity ``z = v + n``, ``H = [0 I 0 0 0]``;
-* barometer ``z = p_z + n``, ``H = e_z`` on dp, variance ``baro_sd^2``;
+* barometer ``z = p_z + n``, ``H = e_z`` on dp, variance ``baro_sd^2``; with the drift state
+  on (``EP_HB_ON``) ``z = p_z + b_h + n``, ``H = e_z`` on dp and 1 on db_h, and ``n`` is the
+  white part of the reading only;
 * magnetometer, 3-D field fusion ``z = R(q)^T m_w + n`` (body frame) with the known earth field
   ``m_w``: from ``R_true = R Exp(dtheta)``, ``R_true^T m_w = (I - [dtheta]x) R^T m_w``, so
   ``H = [0 0 [R^T m_w]x 0 0]``.  Chosen over heading fusion because it is the exact model of a
@@ -61,6 +63,7 @@ from .layout import (
     C_REJECTED,
     C_TEST,
     E_GB,
+    E_HB,
     E_P,
     E_TH,
     E_V,
@@ -70,6 +73,7 @@ from .layout import (
     EP_DT,
     EP_GATE,
     EP_GB_ON,
+    EP_HB_ON,
     EP_MAG_FIELD,
     EP_MAG_SD,
     EP_NMEAS,
@@ -109,6 +113,7 @@ from .layout import (
     T_GNSS_VEL,
     T_MAG,
     X_GB,
+    X_HB,
     X_P,
     X_Q,
     X_V,
@@ -150,6 +155,9 @@ def _row(x, params, kind, i, h, R):
         return x[X_V + i]
     if kind == T_BARO:
         h[E_P + 2] = 1.0
+        if params[EP_HB_ON] != 0.0:  # the reading is p_z + b_h (the Gauss-Markov drift state)
+            h[E_HB] = 1.0
+            return x[X_P + 2] + x[X_HB]
         return x[X_P + 2]
     # magnetometer: m = R^T m_w, H_theta = [m]x
     quat_to_rot(x[X_Q], x[X_Q + 1], x[X_Q + 2], x[X_Q + 3], R)

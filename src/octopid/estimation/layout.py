@@ -6,13 +6,15 @@ three ring buffers (filter-rate IMU deltas, and the GNSS, barometer and magnetom
 measurements waiting for the delayed horizon) follow it at the offsets ``pack_ekf`` stores
 in the parameters (``EP_OFF_*``), because their lengths depend on the parameters.
 
-Nominal state (``X_*``, 19 numbers): position p (world, m), velocity v (world, m/s),
+Nominal state (``X_*``, 20 numbers): position p (world, m), velocity v (world, m/s),
 attitude quaternion q (Hamilton ``[w, x, y, z]``, body -> world), gyro bias b_g (rad/s),
-accelerometer bias b_a (m/s^2), GNSS position error b_n (m, world).  Error state (``E_*``,
-18 numbers): dp, dv, dtheta (the local, body-frame angle error: ``q_true = q (x) Exp(dtheta)``),
-db_g, db_a, db_n.  The first 15 are the INS states of Solà; ``b_n`` is the state augmentation
-for the first-order Gauss-Markov GNSS position error (``EP_GB_ON``; off, its block stays
-decoupled from the others and no measurement reads it).  World frame z up, gravity ``-g e_z``,
+accelerometer bias b_a (m/s^2), GNSS position error b_n (m, world), barometer drift b_h (m).
+Error state (``E_*``, 19 numbers): dp, dv, dtheta (the local, body-frame angle error:
+``q_true = q (x) Exp(dtheta)``), db_g, db_a, db_n, db_h.  The first 15 are the INS states of
+Solà; ``b_n`` and ``b_h`` are state augmentations for the first-order Gauss-Markov GNSS
+position error (``EP_GB_ON``) and barometer drift (``EP_HB_ON``); off, a block stays
+decoupled from the others (unit variance, no coupling: its rows add exact zeros to every
+other entry) and no measurement reads it.  World frame z up, gravity ``-g e_z``,
 body frame front-left-up (docs/model.md).
 
 Update types (``T_*``): GNSS position, GNSS velocity, barometric height, magnetometer field
@@ -43,16 +45,18 @@ X_Q = 6
 X_BG = 10
 X_BA = 13
 X_GB = 16  # GNSS position error (Gauss-Markov state augmentation)
-NX = 19
+X_HB = 19  # barometer height drift (Gauss-Markov state augmentation)
+NX = 20
 
-# ---- error state (15) ---------------------------------------------------------------------
+# ---- error state (19) ---------------------------------------------------------------------
 E_P = 0
 E_V = 3
 E_TH = 6
 E_BG = 9
 E_BA = 12
 E_GB = 15
-NE = 18
+E_HB = 18
+NE = 19
 NE_INS = 15  #: the INS error states (NEES of the consistency tests)
 
 # ---- update types and their counters ------------------------------------------------------
@@ -151,7 +155,11 @@ EP_PD_EPS = 30  # smallest pivot the positive-definiteness check accepts
 EP_GB_ON = 31  # 1: the GNSS position error is a Gauss-Markov state (E_GB) read by the fixes
 EP_GB_SD = 32  # 3 its stationary sd per axis (world x, y, z), m
 EP_GB_TAU = 35  # 3 its correlation times, s (0: white, re-drawn every filter period)
-EP_SIZE = 38
+EP_HB_ON = 38  # 1: the barometer drift is a Gauss-Markov state (E_HB) read by the baro
+EP_HB_SD = 39  # its stationary sd, m
+EP_HB_TAU = 40  # its correlation time, s (0: white, re-drawn every filter period)
+EP_HB_INIT_SD = 41  # its sd at alignment, m (the stationary sd and any constant offset)
+EP_SIZE = 42
 
 INIT_POS = 0
 INIT_VEL = 1
@@ -180,7 +188,8 @@ def pack_ekf(*, filter_rate_hz=100.0, gyro_noise_density=GYRO_ND_BMI088,
              gate_mag=3.0, baro_sd=0.5, mag_sd=0.005, mag_field=(0.2, 0.0, -0.45),
              init_pos_sd=1.0, init_vel_sd=0.5, init_tilt_sd=0.03, init_yaw_sd=0.2,
              init_gyro_bias_sd=0.005, init_accel_bias_sd=0.1, meas_buffer=32,
-             gnss_pos_error_sd=None, gnss_pos_error_tau_s=(0.0, 0.0, 0.0)) -> np.ndarray:
+             gnss_pos_error_sd=None, gnss_pos_error_tau_s=(0.0, 0.0, 0.0),
+             baro_drift_sd=None, baro_drift_tau_s=0.0, baro_drift_init_sd=None) -> np.ndarray:
     """Validate and pack the EKF parameters.
 
     Parameters
@@ -221,6 +230,14 @@ def pack_ekf(*, filter_rate_hz=100.0, gyro_noise_density=GYRO_ND_BMI088,
         Sec. 4.5; Groves, "Principles of GNSS, Inertial, and Multisensor Integrated Navigation
         Systems" 2013, Sec. 14.2.7), each fix reads ``p + b_n`` plus its own white variance.
         None (default): no augmentation, the fixes read ``p`` with their variance.
+    baro_drift_sd, baro_drift_tau_s, baro_drift_init_sd : float or None
+        The barometer's drift as a first-order Gauss-Markov process (stationary sd >= 0, m;
+        correlation time >= 0, s; 0: white): the error state ``E_HB`` models it (the same
+        state augmentation), each reading is ``p_z + b_h`` plus the white ``baro_sd``.  The
+        state starts at 0 with sd ``baro_drift_init_sd`` (default: ``baro_drift_sd``).
+        PX4's EKF2 estimates the same offset in a separate one-state filter against its
+        height reference (``HeightBiasEstimator``); here it is a filter state, so its
+        correlation with the height is kept.  None (default): no augmentation.
 
     Returns
     -------
@@ -258,6 +275,16 @@ def pack_ekf(*, filter_rate_hz=100.0, gyro_noise_density=GYRO_ND_BMI088,
             if not np.all(v >= 0.0):
                 raise ValueError(f"{name}: got {v.tolist()}; expected numbers >= 0")
         gb_sd = np.maximum(gb_sd, 1e-6)  # an error-free axis: a 1 um state, still PD
+    hb_on = baro_drift_sd is not None
+    if not hb_on and baro_drift_init_sd is not None:
+        raise ValueError(f"baro_drift_init_sd: got {baro_drift_init_sd!r} without baro_drift_sd; "
+                         "expected baro_drift_sd too (the drift state's sd)")
+    hb_sd = hb_tau = hb_init = 0.0
+    if hb_on:
+        hb_sd = max(real("baro_drift_sd", baro_drift_sd, lo=0.0, hi=1e6), 1e-6)
+        hb_tau = real("baro_drift_tau_s", baro_drift_tau_s, lo=0.0, hi=1e9)
+        hb_init = hb_sd if baro_drift_init_sd is None else real(
+            "baro_drift_init_sd", baro_drift_init_sd, lo=0.0, lo_open=True, hi=1e6)
     dt = 1.0 / rate
     n_delay = int(math.ceil(horizon / dt - 1e-9))
     if n_delay > 100_000:
@@ -294,6 +321,10 @@ def pack_ekf(*, filter_rate_hz=100.0, gyro_noise_density=GYRO_ND_BMI088,
     ep[EP_GB_ON] = 1.0 if gb_on else 0.0
     ep[EP_GB_SD : EP_GB_SD + 3] = gb_sd
     ep[EP_GB_TAU : EP_GB_TAU + 3] = gb_tau
+    ep[EP_HB_ON] = 1.0 if hb_on else 0.0
+    ep[EP_HB_SD] = hb_sd
+    ep[EP_HB_TAU] = hb_tau
+    ep[EP_HB_INIT_SD] = hb_init
     return ep
 
 

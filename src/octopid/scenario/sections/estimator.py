@@ -24,9 +24,14 @@ Filter defaults derived from the sensor profiles (each can be given instead):
   (mean NIS 0.04 per fix on paper-tuned-rtk, docs/world.md);
 * GNSS velocity: white in every profile (``vel_tau_s = 0``: factor 1); a correlated
   velocity error is fused with the equivalent white variance as above;
-* baro: ``sqrt(noise_sd^2 + drift_sigma^2 max(1, 2 tau / T))`` as a white sd (the drift is
-  Gauss-Markov too: the same equivalent white variance; else a 0.5 m drift fused at 50 Hz
-  would pull the height as hard as the GNSS); magnetometer: its noise sd and
+* baro, ``baro_error_model = "white"`` (default): ``sqrt(noise_sd^2 + drift_sigma^2 max(1,
+  2 tau / T))`` as a white sd (the drift is Gauss-Markov too: the same equivalent white
+  variance; else a 0.5 m drift fused at 50 Hz would pull the height as hard as the GNSS):
+  never overconfident, but 87 m for the ms5611, so the baro is all but unused (NIS ~1e-6).
+  ``"state"``: the drift is a filter state (``pack_ekf(baro_drift_sd=, baro_drift_tau_s=)``,
+  the profile's sigma and tau, starting with sd ``hypot(sigma, bias_m)``) and each reading
+  is fused with the white ``noise_sd`` only (floor 1 mm; docs/world.md has the figures);
+  magnetometer: its noise sd and
   the earth field of ``[sensors.mag]`` (``world.mag.earth_field``, the same ENU world frame);
 * delayed horizon: the GNSS latency (so fixes are fused at their time of validity).
 
@@ -49,7 +54,14 @@ import numpy as np
 
 from ...estimation import pack_ekf
 from ...kernel.ins import pack_ins
-from ...world.baro import BARO_DT, baro_profile, pack_baro
+from ...world.baro import (
+    BARO_BIAS,
+    BARO_DRIFT_SIGMA,
+    BARO_DRIFT_TAU,
+    BARO_DT,
+    baro_profile,
+    pack_baro,
+)
 from ...world.gnss import GNSS_DT, GNSS_SIGMA, GNSS_TAU, gnss_profile, pack_gnss
 from ...world.imu import GM_SIGMA_PER_B, imu_profile, pack_imu
 from ...world.mag import earth_field, mag_profile, pack_mag
@@ -70,6 +82,7 @@ class EstimatorSpec(Spec):
     gate_mag: Pos = 3.0
     gnss_var_factor: Pos | None = None
     gnss_error_model: Literal["state", "white"] = "state"
+    baro_error_model: Literal["white", "state"] = "white"
     delay_horizon_s: NonNeg | None = None
     gyro_noise_density: NonNeg | None = None
     accel_noise_density: NonNeg | None = None
@@ -133,6 +146,9 @@ def pack(sc: Any, build: Build) -> dict[str, Any]:
     if se.kind != "suite":
         raise ValueError("estimator.kind: got 'ekf' without a sensor suite; expected "
                          "sensors.kind = 'suite' with at least [sensors.imu]")
+    if est.baro_error_model == "state" and se.baro is None:
+        raise ValueError("estimator.baro_error_model: got 'state' without a barometer; expected "
+                         "a [sensors.baro] section (or baro_error_model = 'white')")
     if est.align_position == "gnss" and se.gnss is None:
         raise ValueError("estimator.align_position: got 'gnss' without a GNSS receiver; expected "
                          "a [sensors.gnss] section (or align_position = 'truth')")
@@ -142,6 +158,7 @@ def pack(sc: Any, build: Build) -> dict[str, Any]:
     kw_imu = {**imu_profile(imu_spec.profile), **imu_spec.overrides()}
     pi = _packed("imu", pack_imu, ts=ts, gravity_m_s2=g, **kw_imu)
     pg = pb = pm = None
+    hb: dict = {}
     gnss_latency = 0.0
     if se.gnss is not None:
         gs: GnssSpec = se.gnss
@@ -155,6 +172,10 @@ def pack(sc: Any, build: Build) -> dict[str, Any]:
         tau_b = float(kw.get("drift_tau_s", 0.0))
         f_b = max(1.0, 2.0 * tau_b / float(pb[BARO_DT]))
         baro_sd = math.sqrt(kw.get("noise_sd_m", 0.0) ** 2 + kw.get("drift_sigma_m", 0.0) ** 2 * f_b)
+        if est.baro_error_model == "state":  # the drift is a filter state: the white part only
+            baro_sd = float(kw.get("noise_sd_m", 0.0))
+            hb = {"baro_drift_sd": pb[BARO_DRIFT_SIGMA], "baro_drift_tau_s": pb[BARO_DRIFT_TAU],
+                  "baro_drift_init_sd": max(math.hypot(pb[BARO_DRIFT_SIGMA], pb[BARO_BIAS]), 1e-6)}
     else:
         baro_sd = 1.0
     mag_kw: dict = {}
@@ -170,10 +191,10 @@ def pack(sc: Any, build: Build) -> dict[str, Any]:
     def pick(v, d):
         return d if v is None else v
 
-    gb: dict = {}
+    gb: dict = dict(hb)
     if pg is not None and est.gnss_error_model == "state":
-        gb = {"gnss_pos_error_sd": pg[GNSS_SIGMA:GNSS_SIGMA + 3],
-              "gnss_pos_error_tau_s": pg[GNSS_TAU:GNSS_TAU + 3]}
+        gb.update(gnss_pos_error_sd=pg[GNSS_SIGMA:GNSS_SIGMA + 3],
+                  gnss_pos_error_tau_s=pg[GNSS_TAU:GNSS_TAU + 3])
     try:
         pe = pack_ekf(**gb,
             filter_rate_hz=est.filter_rate_hz,
@@ -206,7 +227,8 @@ def meta(sc: Any, build: Build) -> dict[str, Any]:
         return {}
     return {"estimator": {"kind": sc.estimator.kind,
                           "filter_rate_hz": sc.estimator.filter_rate_hz,
-                          "gnss_error_model": sc.estimator.gnss_error_model}}
+                          "gnss_error_model": sc.estimator.gnss_error_model,
+                          "baro_error_model": sc.estimator.baro_error_model}}
 
 
 __all__ = ["EstimatorSpec", "gnss_variances", "pack", "meta"]
