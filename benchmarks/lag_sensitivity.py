@@ -7,12 +7,16 @@ the 3-D RMS after 10 s (``octopid.metrics.rms_3d_after_10s``) or when the flight
 and the smallest lag (1 ms resolution, bisection over [0, 200] ms) at which it diverges
 within the flight.  Prints a markdown table.
 
-    python benchmarks/lag_sensitivity.py [--seconds 60] [--presets paper-tuned,...]
+    python benchmarks/lag_sensitivity.py [--seconds 60] [--presets paper-tuned,...] [--set KEY=VALUE ...]
+
+``--set`` applies scenario keys to every flight (e.g. ``--set estimator.baro_error_model=state``;
+the value is read as TOML, a bare word as a string).
 """
 
 from __future__ import annotations
 
 import argparse
+import tomllib
 
 import octopid
 from octopid.metrics import rms_3d_after_10s
@@ -25,8 +29,21 @@ PRESETS = ("paper-tuned", "paper-tuned-ff", "paper-tuned-structured", "paper-tun
 LAGS_MS = (0, 20, 50, 80)
 
 
+EXTRA: dict = {}
+
+
+def _parse_set(text: str) -> tuple[str, object]:
+    key, sep, value = text.partition("=")
+    if not sep or not key:
+        raise argparse.ArgumentTypeError(f"--set: got {text!r}; expected KEY=VALUE")
+    try:
+        return key, tomllib.loads(f"v = {value}")["v"]
+    except tomllib.TOMLDecodeError:
+        return key, value
+
+
 def fly(name, seconds, lag_s=None):
-    sets = {"timing.duration_s": seconds}
+    sets = {**EXTRA, "timing.duration_s": seconds}
     if lag_s is not None:
         sets.update({"airframe.motor_time_constant_s": lag_s,
                      "airframe.motor_time_constant_down_s": lag_s})
@@ -56,7 +73,9 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=60.0)
     ap.add_argument("--presets", default=",".join(PRESETS))
+    ap.add_argument("--set", type=_parse_set, action="append", default=[], metavar="KEY=VALUE")
     a = ap.parse_args(argv)
+    EXTRA.update(dict(a.set))
     print("| preset | " + " | ".join(f"{ms} ms" for ms in LAGS_MS)
           + " | as shipped | diverges from |")
     print("|---|" + "---:|" * (len(LAGS_MS) + 2))

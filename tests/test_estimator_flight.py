@@ -308,32 +308,59 @@ def _fix_error_at_t0(p, seed):
     return st[GNSS_S_ERR:GNSS_S_ERR + 3], pg
 
 
+def _baro_offset_at_t0(p, seed):
+    """The barometer's offset at t = 0 (bias + the drift drawn at its start), replayed."""
+    from octopid.world.baro import BARO_BIAS, BARO_S_DRIFT, new_baro_state
+    from octopid.world.rng import STREAM_BARO
+    pb = p[int(p[ins_mod.H_BARO]):int(p[ins_mod.H_BARO]) + int(p[ins_mod.H_LEN_BARO])]
+    st, _ = new_baro_state(pb, seed, STREAM_BARO)
+    return pb[BARO_BIAS] + st[BARO_S_DRIFT]
+
+
 def _filter(p, ins):
     return ins[int(p[ins_mod.H_S_EKF]):int(p[ins_mod.H_S_BUF])]
 
 
-def test_aligned_on_the_gnss_fix_of_t0():
+@pytest.mark.parametrize("baro_model", ["white", "state"])
+def test_aligned_on_the_gnss_fix_of_t0(baro_model):
     """``align_position = "gnss"``: the filter starts at the truth plus the receiver's error
     drawn at t = 0, with the receiver's sigma on the position (plus the fix's white floor),
     the GNSS error state at 0 with variance sigma^2 and correlation -1 with the position
-    error; the covariance is positive definite; the flight's estimate error starts at that
-    GNSS error and stays consistent with its sigma (the default aligns on the truth)."""
+    error; with the baro's drift state (``baro_error_model = "state"``) the height is the
+    baro's instead: the
+    truth plus the baro's offset, variance s^2 + baro_sd^2, correlation -1 with the drift
+    state, none with the GNSS z error state.  The covariance is positive definite; the
+    flight's estimate error starts at that error and stays consistent with its sigma (the
+    default aligns on the truth)."""
     from octopid.world.gnss import GNSS_SIGMA
-    over = {"timing.duration_s": 20.0, "estimator.align_position": "gnss"}
+    over = {"timing.duration_s": 20.0, "estimator.align_position": "gnss",
+            "estimator.baro_error_model": baro_model}
     sc = octopid.load_scenario("paper-tuned-ins", over)
     b = sc.compile().bundle
     p = b.ins
+    pe = p[int(p[ins_mod.H_EKF]):int(p[ins_mod.H_EKF]) + int(p[ins_mod.H_LEN_EKF])]
     b0, pg = _fix_error_at_t0(p, sc.seed)
     sig = pg[GNSS_SIGMA:GNSS_SIGMA + 3]
     assert np.all(np.abs(b0) > 0.01)  # a metre-class single-frequency error, not the truth
+    on_baro = baro_model == "state"
+    e0 = b0.copy()
+    if on_baro:
+        e0[2] = _baro_offset_at_t0(p, sc.seed)
+        assert abs(e0[2]) > 1e-3 and abs(e0[2] - b0[2]) > 0.1
     est = _filter(p, b.ins_st0)
     x = est[EL.ES_X:EL.ES_X + EL.NX]
-    assert np.array_equal(x[EL.X_P:EL.X_P + 3], b.x0[:3] + b0)
-    assert np.array_equal(x[EL.X_GB:EL.X_GB + 3], np.zeros(3))
+    assert np.array_equal(x[EL.X_P:EL.X_P + 3], b.x0[:3] + e0)
+    assert np.array_equal(x[EL.X_GB:EL.X_GB + 3], np.zeros(3)) and x[EL.X_HB] == 0.0
     P = est[EL.ES_P:EL.ES_P + EL.NE * EL.NE].reshape(EL.NE, EL.NE)
     for i in range(3):
-        assert P[EL.E_P + i, EL.E_P + i] == sig[i] ** 2 + p[ins_mod.H_GNSS_VAR + i]
         assert P[EL.E_GB + i, EL.E_GB + i] == sig[i] ** 2
+        if on_baro and i == 2:
+            s2 = pe[EL.EP_HB_INIT_SD] ** 2
+            assert P[EL.E_P + 2, EL.E_P + 2] == s2 + pe[EL.EP_BARO_SD] ** 2
+            assert P[EL.E_P + 2, EL.E_HB] == P[EL.E_HB, EL.E_P + 2] == -s2
+            assert P[EL.E_P + 2, EL.E_GB + 2] == 0.0
+            continue
+        assert P[EL.E_P + i, EL.E_P + i] == sig[i] ** 2 + p[ins_mod.H_GNSS_VAR + i]
         assert P[EL.E_P + i, EL.E_GB + i] == P[EL.E_GB + i, EL.E_P + i] == -sig[i] ** 2
     np.linalg.cholesky(P)
     truth = octopid.load_scenario("paper-tuned-ins", {"timing.duration_s": 20.0}).compile().bundle
@@ -342,12 +369,14 @@ def test_aligned_on_the_gnss_fix_of_t0():
     r = octopid.simulate(sc)
     assert r_ok(r)
     e = _errors(r)
-    np.testing.assert_allclose(e[0, :3], b0, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(e[0, :3], e0, rtol=0, atol=1e-12)
     k = r.t >= 2.0
     nees = np.mean(np.sum((e[k, :3] / r.estimate_sd[k, :3]) ** 2, axis=1))
     assert 0.1 <= nees <= 9.0, nees
-    # a gym episode re-seeded aligns on that seed's fix
+    # a gym episode re-seeded aligns on that seed's fix (and baro)
     rng = b.rng_seed.copy()
     st = ins_mod.episode_ins(p, b.ins_st0, b.x0, rng, seed=5)
     b5, _ = _fix_error_at_t0(p, 5)
+    if on_baro:
+        b5[2] = _baro_offset_at_t0(p, 5)
     assert np.array_equal(_filter(p, st)[EL.ES_X + EL.X_P:EL.ES_X + EL.X_P + 3], b.x0[:3] + b5)

@@ -40,7 +40,15 @@ receiver's error state drawn at its start, ``world.gnss.GNSS_S_ERR``), as PX4's 
 origin from GNSS: the position variance is the receiver's ``sigma^2`` per axis and, with the
 GNSS error states, the error state starts at 0 with variance ``sigma^2`` and a correlation of
 -1 with the position error (``delta p = -b0``, ``delta b = b0``), plus the fix's white floor
-``H_GNSS_VAR`` on the position so the covariance stays positive definite.
+``H_GNSS_VAR`` on the position so the covariance stays positive definite.  With the
+barometer's drift as a filter state (``[estimator] baro_error_model = "state"``) the height
+is aligned on the barometer instead, as EKF2 takes its height origin from it: ``z0 + o``
+with ``o`` the baro's offset at t = 0 (``bias_m`` plus the drift drawn at its start, its
+white noise left out, as the mean of readings at rest over an alignment would), the drift
+state at 0 with its start variance ``s^2`` and a correlation of -1 with the height error
+(``delta z = -o``, ``delta b_h = o``), ``s^2 + baro_sd^2`` on the height; the GNSS z error
+state then starts uncorrelated with it.  Otherwise the first baro readings would pull the
+height from the fix towards the baro within seconds (metres with single-frequency GNSS).
 
 Layer: kernel.  Imports world (the sensors), estimation (the EKF).
 """
@@ -70,8 +78,12 @@ from ..estimation.layout import (
     C_NIS,
     C_REJECTED,
     E_GB,
+    E_HB,
     E_P,
+    EP_BARO_SD,
     EP_GB_ON,
+    EP_HB_INIT_SD,
+    EP_HB_ON,
     ES_COUNTERS,
     ES_P,
     ES_STATUS,
@@ -85,7 +97,7 @@ from ..estimation.layout import (
     T_MAG,
 )
 from ..jit import step_jit
-from ..world.baro import baro_sample, new_baro_state
+from ..world.baro import BARO_BIAS, BARO_S_DRIFT, baro_sample, new_baro_state
 from ..world.gnss import (
     GNSS_OUT_SIZE,
     GNSS_OUT_T_VALID,
@@ -186,7 +198,8 @@ def pack_ins(*, x0, seed_of, rng_seed, imu, gnss, baro, mag, ekf, gnss_var, alig
             st = np.zeros(0)
         states.append(st)
     states.append(_aligned(blocks[4], float(blocks[0][IMU_G]), x0,
-                           _fix_error(head, blocks[1], states[1])))
+                           _fix_error(head, blocks[1], states[1]),
+                           _baro_offset(head, blocks[2], states[2], blocks[4])))
     buf = np.zeros(NB)
     buf[B_VLAST:B_VLAST + 3] = np.asarray(x0, dtype=float)[3:6]
     states.append(buf)
@@ -206,9 +219,19 @@ def _fix_error(head, pg, gnss_state):
             np.array(head[H_GNSS_VAR:H_GNSS_VAR + 3]))
 
 
-def _aligned(pe, g, x0, fix=None):
+def _baro_offset(head, pb, baro_state, pe):
+    """The barometer's offset at t = 0 (its reading minus the true height, white noise
+    apart) when the position is aligned on the GNSS fix and the filter carries the baro's
+    drift state (the height is then aligned on the baro: module docstring), else None."""
+    if head[H_ALIGN_GNSS] == 0.0 or pb.shape[0] == 0 or pe[EP_HB_ON] == 0.0:
+        return None
+    return float(pb[BARO_BIAS] + baro_state[BARO_S_DRIFT])
+
+
+def _aligned(pe, g, x0, fix=None, baro=None):
     """A filter state aligned at rest on the 12-state ``x0`` (module docstring); ``fix`` from
-    :func:`_fix_error`: the position on the GNSS fix instead."""
+    :func:`_fix_error`: the position on the GNSS fix instead; ``baro`` from
+    :func:`_baro_offset`: the height on the barometer."""
     x0 = np.asarray(x0, dtype=float)
     est = new_ekf_state(pe)
     phi, theta = x0[6], x0[7]
@@ -216,6 +239,8 @@ def _aligned(pe, g, x0, fix=None):
     accel0 = g * np.array([-math.sin(theta), math.sin(phi) * math.cos(theta),
                            math.cos(phi) * math.cos(theta)])
     pos0 = x0[0:3].copy() if fix is None else x0[0:3] + fix[0]
+    if baro is not None:
+        pos0[2] = x0[2] + baro
     ekf_align_yaw(est, pe, accel0, float(x0[8]), pos0, x0[3:6].copy(), 0.0)
     if fix is not None:
         _, sigma, floor = fix
@@ -223,9 +248,15 @@ def _aligned(pe, g, x0, fix=None):
         gb = pe[EP_GB_ON] != 0.0
         for i in range(3):
             var = sigma[i] * sigma[i]
-            P[E_P + i, E_P + i] = var + floor[i]
             if gb:
                 P[E_GB + i, E_GB + i] = var
+            if i == 2 and baro is not None:  # the height on the baro (module docstring)
+                s2 = pe[EP_HB_INIT_SD] ** 2
+                P[E_P + 2, E_P + 2] = s2 + pe[EP_BARO_SD] ** 2
+                P[E_P + 2, E_HB] = P[E_HB, E_P + 2] = -s2
+                continue
+            P[E_P + i, E_P + i] = var + floor[i]
+            if gb:
                 P[E_P + i, E_GB + i] = P[E_GB + i, E_P + i] = -var
     return est
 
@@ -250,7 +281,10 @@ def episode_ins(insp, ins_st0, x0, rng_states, seed=None) -> np.ndarray:
     pi = p[int(p[H_IMU]):int(p[H_IMU]) + int(p[H_LEN_IMU])]
     pg = p[int(p[H_GNSS]):int(p[H_GNSS]) + int(p[H_LEN_GNSS])]
     sg = st[int(p[H_S_GNSS]):int(p[H_S_BARO])]
-    st[int(p[H_S_EKF]):int(p[H_S_BUF])] = _aligned(pe, float(pi[IMU_G]), x0, _fix_error(p, pg, sg))
+    pb = p[int(p[H_BARO]):int(p[H_BARO]) + int(p[H_LEN_BARO])]
+    sbaro = st[int(p[H_S_BARO]):int(p[H_S_MAG])]
+    st[int(p[H_S_EKF]):int(p[H_S_BUF])] = _aligned(pe, float(pi[IMU_G]), x0, _fix_error(p, pg, sg),
+                                                   _baro_offset(p, pb, sbaro, pe))
     buf = np.zeros(NB)
     buf[B_VLAST:B_VLAST + 3] = np.asarray(x0, dtype=float)[3:6]
     st[int(p[H_S_BUF]):] = buf
