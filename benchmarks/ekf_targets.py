@@ -31,6 +31,11 @@ M9N = {"sensors.gnss": {"profile": "m9n"}}
 #: tracks 4.3 m off the helix, which says nothing about the filter
 INSTANT = {"airframe.motor_time_constant_s": 0.0, "airframe.motor_time_constant_down_s": 0.0,
            "airframe.esc_rate_hz": 0.0, "airframe.esc_resolution": 0}
+#: the hover at 20 m on the m9n suite, the position aligned on the GNSS fix of t = 0
+HOVER_M9N = {"sensors.kind": "suite", "sensors.imu": {"profile": "bmi088"}, **M9N,
+             "sensors.baro": {"profile": "ms5611"}, "sensors.mag": {"profile": "ist8310"},
+             "estimator.kind": "ekf", "estimator.align_position": "gnss",
+             "initial.position_m": [0.0, 0.0, 20.0], "trajectory.position_m": [0.0, 0.0, 20.0]}
 CASES = [
     ("paper-tuned-rtk", INSTANT, "Expert PID, RTK, instant motors"),
     ("helix-classic-ins", {}, "classic PID, RTK, derivative = measurement"),
@@ -44,10 +49,7 @@ CASES = [
      "Expert PID, single-frequency GNSS, position aligned on the fix of t = 0"),
     ("helix-classic-ins", {**M9N, "estimator.align_position": "gnss"},
      "classic PID, single-frequency GNSS, position aligned on the fix of t = 0"),
-    ("hover", {"sensors.kind": "suite", "sensors.imu": {"profile": "bmi088"}, **M9N,
-               "sensors.baro": {"profile": "ms5611"}, "sensors.mag": {"profile": "ist8310"},
-               "estimator.kind": "ekf", "estimator.align_position": "gnss",
-               "initial.position_m": [0.0, 0.0, 20.0], "trajectory.position_m": [0.0, 0.0, 20.0]},
+    ("hover", HOVER_M9N,
      "classic PID hovering at 20 m, single-frequency GNSS, position aligned on the fix of t = 0"),
     ("paper-tuned-ins", {}, "Expert PID, single-frequency GNSS, the preset's 50/100 ms motors"),
     # the barometer's drift as a filter state (estimator.baro_error_model = "state"):
@@ -58,11 +60,7 @@ CASES = [
      "Expert PID, RTK, baro drift state, instant motors"),
     ("helix-classic-ins", {**M9N, "estimator.baro_error_model": "state"},
      "classic PID, single-frequency GNSS, baro drift state, derivative = measurement"),
-    ("hover", {"sensors.kind": "suite", "sensors.imu": {"profile": "bmi088"}, **M9N,
-               "sensors.baro": {"profile": "ms5611"}, "sensors.mag": {"profile": "ist8310"},
-               "estimator.kind": "ekf", "estimator.align_position": "gnss",
-               "estimator.baro_error_model": "state",
-               "initial.position_m": [0.0, 0.0, 20.0], "trajectory.position_m": [0.0, 0.0, 20.0]},
+    ("hover", {**HOVER_M9N, "estimator.baro_error_model": "state"},
      "classic PID hovering at 20 m, single-frequency GNSS, fix of t = 0, baro drift state"),
 ]
 
