@@ -5,7 +5,9 @@ motor lag ``tau`` (spin-up = spin-down; the preset's other settings, its ESC rat
 resolution included, as shipped) for tau = 0, 20, 50, 80 ms, and as shipped; it prints
 the 3-D RMS after 10 s (``octopid.metrics.rms_3d_after_10s``) or when the flight diverged,
 and the smallest lag (1 ms resolution, bisection over [0, 200] ms) at which it diverges
-within the flight.  Prints a markdown table.
+within the flight.  Prints a markdown table.  As everywhere on that page, the flights have
+no ground (``ground.enabled = false``: the paper's model; ``--set ground.enabled=true`` puts
+it back).
 
     python benchmarks/lag_sensitivity.py [--seconds 60] [--presets paper-tuned,...] [--set KEY=VALUE ...]
 
@@ -25,7 +27,7 @@ PRESETS = ("paper-tuned", "paper-tuned-ff", "paper-tuned-structured", "paper-tun
            "paper-tuned-wind", "paper-tuned-payload", "paper-tuned-noisy", "paper-tuned-ins",
            "paper-tuned-rtk", "paper-tuned-px4", "helix-px4", "paper-se3", "helix-lqr",
            "paper-motors", "paper-tuned-robust", "px4-tuned-robust", "se3-tuned-robust",
-           "lqr-tuned-robust")
+           "lqr-tuned-robust", "px4-defaults")
 LAGS_MS = (0, 20, 50, 80)
 
 
@@ -43,7 +45,7 @@ def _parse_set(text: str) -> tuple[str, object]:
 
 
 def fly(name, seconds, lag_s=None):
-    sets = {**EXTRA, "timing.duration_s": seconds}
+    sets = {"ground.enabled": False, **EXTRA, "timing.duration_s": seconds}
     if lag_s is not None:
         sets.update({"airframe.motor_time_constant_s": lag_s,
                      "airframe.motor_time_constant_down_s": lag_s})
