@@ -256,14 +256,20 @@ def covariance_step(P, out, W, ABC, params, R, a0, a1, a2, b0, b1, b2, dt):
 
 
 @step_jit_inline
+def gm_decay(tau, dt):
+    """``exp(-dt / tau)``, the step of a first-order Gauss-Markov state over ``dt`` (Gelb 1974
+    Sec. 4.5); 0 for ``tau = 0``: white, re-drawn every step."""
+    return math.exp(-dt / tau) if tau > 0.0 else 0.0
+
+
+@step_jit_inline
 def gnss_error_decay(params, dt):
     """``a_n = exp(-dt / tau)`` per axis of the GNSS error state (0 for tau = 0: white; 1 with
     the augmentation off), as a 3-tuple."""
     if params[EP_GB_ON] == 0.0:
         return 1.0, 1.0, 1.0
-    t0, t1, t2 = params[EP_GB_TAU], params[EP_GB_TAU + 1], params[EP_GB_TAU + 2]
-    return (math.exp(-dt / t0) if t0 > 0.0 else 0.0, math.exp(-dt / t1) if t1 > 0.0 else 0.0,
-            math.exp(-dt / t2) if t2 > 0.0 else 0.0)
+    return (gm_decay(params[EP_GB_TAU], dt), gm_decay(params[EP_GB_TAU + 1], dt),
+            gm_decay(params[EP_GB_TAU + 2], dt))
 
 
 @step_jit_inline
@@ -272,8 +278,7 @@ def baro_drift_decay(params, dt):
     augmentation off)."""
     if params[EP_HB_ON] == 0.0:
         return 1.0
-    tau = params[EP_HB_TAU]
-    return math.exp(-dt / tau) if tau > 0.0 else 0.0
+    return gm_decay(params[EP_HB_TAU], dt)
 
 
 @step_jit_inline

@@ -31,8 +31,8 @@ Filter defaults derived from the sensor profiles (each can be given instead):
   ``"state"``: the drift is a filter state (``pack_ekf(baro_drift_sd=, baro_drift_tau_s=)``,
   the profile's sigma and tau, starting with sd ``hypot(sigma, bias_m)``) and each reading
   is fused with the white ``noise_sd`` only (floor 1 mm; docs/world.md has the figures);
-  magnetometer: its noise sd and
-  the earth field of ``[sensors.mag]`` (``world.mag.earth_field``, the same ENU world frame);
+* magnetometer: its noise sd and the earth field of ``[sensors.mag]``
+  (``world.mag.earth_field``, the same ENU world frame);
 * delayed horizon: the GNSS latency (so fixes are fused at their time of validity).
 
 Alignment at t = 0 (``kernel.ins``): attitude from the accelerometer at rest and the true
@@ -158,7 +158,7 @@ def pack(sc: Any, build: Build) -> dict[str, Any]:
     kw_imu = {**imu_profile(imu_spec.profile), **imu_spec.overrides()}
     pi = _packed("imu", pack_imu, ts=ts, gravity_m_s2=g, **kw_imu)
     pg = pb = pm = None
-    hb: dict = {}
+    augment: dict = {}  # the Gauss-Markov error states of pack_ekf that the sensors call for
     gnss_latency = 0.0
     if se.gnss is not None:
         gs: GnssSpec = se.gnss
@@ -168,14 +168,16 @@ def pack(sc: Any, build: Build) -> dict[str, Any]:
     if se.baro is not None:
         kw = {**baro_profile(se.baro.profile), **se.baro.overrides()}
         pb = _packed("baro", pack_baro, ts=ts, **kw)
-        # the drift is Gauss-Markov, fused as white: its equivalent white variance (as GNSS)
-        tau_b = float(kw.get("drift_tau_s", 0.0))
-        f_b = max(1.0, 2.0 * tau_b / float(pb[BARO_DT]))
-        baro_sd = math.sqrt(kw.get("noise_sd_m", 0.0) ** 2 + kw.get("drift_sigma_m", 0.0) ** 2 * f_b)
         if est.baro_error_model == "state":  # the drift is a filter state: the white part only
             baro_sd = float(kw.get("noise_sd_m", 0.0))
-            hb = {"baro_drift_sd": pb[BARO_DRIFT_SIGMA], "baro_drift_tau_s": pb[BARO_DRIFT_TAU],
-                  "baro_drift_init_sd": max(math.hypot(pb[BARO_DRIFT_SIGMA], pb[BARO_BIAS]), 1e-6)}
+            augment.update(baro_drift_sd=pb[BARO_DRIFT_SIGMA], baro_drift_tau_s=pb[BARO_DRIFT_TAU],
+                           baro_drift_init_sd=max(math.hypot(pb[BARO_DRIFT_SIGMA], pb[BARO_BIAS]),
+                                                  1e-6))
+        else:  # the Gauss-Markov drift fused as white: its equivalent white variance (as GNSS)
+            tau_b = float(kw.get("drift_tau_s", 0.0))
+            f_b = max(1.0, 2.0 * tau_b / float(pb[BARO_DT]))
+            baro_sd = math.sqrt(kw.get("noise_sd_m", 0.0) ** 2
+                                + kw.get("drift_sigma_m", 0.0) ** 2 * f_b)
     else:
         baro_sd = 1.0
     mag_kw: dict = {}
@@ -191,12 +193,11 @@ def pack(sc: Any, build: Build) -> dict[str, Any]:
     def pick(v, d):
         return d if v is None else v
 
-    gb: dict = dict(hb)
     if pg is not None and est.gnss_error_model == "state":
-        gb.update(gnss_pos_error_sd=pg[GNSS_SIGMA:GNSS_SIGMA + 3],
-                  gnss_pos_error_tau_s=pg[GNSS_TAU:GNSS_TAU + 3])
+        augment.update(gnss_pos_error_sd=pg[GNSS_SIGMA:GNSS_SIGMA + 3],
+                       gnss_pos_error_tau_s=pg[GNSS_TAU:GNSS_TAU + 3])
     try:
-        pe = pack_ekf(**gb,
+        pe = pack_ekf(**augment,
             filter_rate_hz=est.filter_rate_hz,
             gyro_noise_density=pick(est.gyro_noise_density, nd_g),
             accel_noise_density=pick(est.accel_noise_density, nd_a),
